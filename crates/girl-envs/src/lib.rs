@@ -1,0 +1,1 @@
+//! girl-envs (under construction).

@@ -1,0 +1,1 @@
+//! girl-experiments (under construction).

@@ -1,0 +1,1 @@
+//! girl-gradient (under construction).

@@ -1,0 +1,482 @@
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::{ActionSampler, DifferentiablePolicy, PolicyError, Result};
+
+/// Largest action dimension a [`GaussianPolicy`] accepts: per-step temporaries live on the stack
+/// so that sampling, log-densities and scores never allocate.
+pub const MAX_ACTION_DIM: usize = 64;
+
+/// How the mean `μ_θ(s)` of a [`GaussianPolicy`] depends on the state; always linear in θ.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum MeanModel {
+    /// `μ_j = θ_j s_j` (`m = n = d`): the LQR experiments' diagonal gain `a = diag(k) s`.
+    Diagonal {
+        /// State (= action) dimension.
+        dim: usize,
+    },
+    /// `μ = K s` with `θ = K` row-major (`K` is `m × n`, `d = m·n`).
+    Linear {
+        /// State dimension `n`.
+        state_dim: usize,
+        /// Action dimension `m`.
+        action_dim: usize,
+    },
+}
+
+impl MeanModel {
+    fn state_dim(&self) -> usize {
+        match *self {
+            MeanModel::Diagonal { dim } => dim,
+            MeanModel::Linear { state_dim, .. } => state_dim,
+        }
+    }
+
+    fn action_dim(&self) -> usize {
+        match *self {
+            MeanModel::Diagonal { dim } => dim,
+            MeanModel::Linear { action_dim, .. } => action_dim,
+        }
+    }
+
+    fn n_params(&self) -> usize {
+        match *self {
+            MeanModel::Diagonal { dim } => dim,
+            MeanModel::Linear {
+                state_dim,
+                action_dim,
+            } => state_dim * action_dim,
+        }
+    }
+}
+
+/// Gaussian policy `π_θ(a|s) = N(a; μ_θ(s), Σ)` with a mean linear in θ and a fixed covariance.
+///
+/// - `log π = −½ (a − μ)ᵀ Σ⁻¹ (a − μ) − ½ log det(2πΣ)`
+/// - score `∇_θ log π = (∂μ/∂θ)ᵀ Σ⁻¹ (a − μ)`; for [`MeanModel::Diagonal`] `g_p = s_p [Σ⁻¹(a − μ)]_p`,
+///   for [`MeanModel::Linear`] `g_{j·n+k} = [Σ⁻¹(a − μ)]_j s_k`.
+///
+/// Sampling draws `a = μ + L z`, `z ~ N(0, I)`, `Σ = L Lᵀ` (Cholesky, through faer), consuming
+/// `m` standard normals per step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GaussianPolicy {
+    mean: MeanModel,
+    theta: Vec<f64>,
+    covariance: Vec<f64>,
+    /// Lower Cholesky factor of Σ, row-major.
+    chol: Vec<f64>,
+    /// Σ⁻¹, row-major.
+    precision: Vec<f64>,
+    /// `Some(1/σ²_j)` when Σ is diagonal: the per-step fast path.
+    diag_precision: Option<Vec<f64>>,
+    /// `−½ log det(2πΣ)`.
+    log_normalizer: f64,
+}
+
+fn check_params(expected: usize, theta: &[f64]) -> Result<()> {
+    if theta.len() != expected {
+        return Err(PolicyError::ParamLength {
+            expected,
+            found: theta.len(),
+        });
+    }
+    if let Some(index) = theta.iter().position(|v| !v.is_finite()) {
+        return Err(PolicyError::NonFiniteParam {
+            index,
+            value: theta[index],
+        });
+    }
+    Ok(())
+}
+
+impl GaussianPolicy {
+    /// A Gaussian policy with mean model `mean`, parameters `theta` (length `d`) and covariance
+    /// `covariance` (`m × m`, row-major, symmetric positive definite).
+    pub fn new(mean: MeanModel, theta: Vec<f64>, covariance: Vec<f64>) -> Result<Self> {
+        let (n, m) = (mean.state_dim(), mean.action_dim());
+        if n == 0 || m == 0 {
+            return Err(PolicyError::Dimension(
+                "state and action dimensions must be positive".into(),
+            ));
+        }
+        if m > MAX_ACTION_DIM {
+            return Err(PolicyError::Dimension(format!(
+                "action dimension {m} exceeds the supported maximum {MAX_ACTION_DIM}"
+            )));
+        }
+        check_params(mean.n_params(), &theta)?;
+        if covariance.len() != m * m {
+            return Err(PolicyError::CovarianceShape {
+                expected: m,
+                rows: covariance.len() / m,
+                cols: m,
+            });
+        }
+        if covariance.iter().any(|v| !v.is_finite()) {
+            return Err(PolicyError::CovarianceNotPositiveDefinite(
+                "it has non-finite entries".into(),
+            ));
+        }
+        for i in 0..m {
+            for j in 0..i {
+                let (a, b) = (covariance[i * m + j], covariance[j * m + i]);
+                if (a - b).abs() > 1e-12 * a.abs().max(b.abs()).max(1.0) {
+                    return Err(PolicyError::CovarianceNotPositiveDefinite(format!(
+                        "entries ({i},{j}) = {a} and ({j},{i}) = {b} differ"
+                    )));
+                }
+            }
+        }
+        let sigma = Mat::from_fn(m, m, |i, j| covariance[i * m + j]);
+        let llt = sigma.llt(Side::Lower).map_err(|_| {
+            PolicyError::CovarianceNotPositiveDefinite("its Cholesky factorization failed".into())
+        })?;
+        let l = llt.L();
+        let inv = llt.solve(Mat::<f64>::identity(m, m));
+        let mut chol = vec![0.0; m * m];
+        let mut precision = vec![0.0; m * m];
+        let mut log_det = 0.0;
+        for i in 0..m {
+            log_det += 2.0 * l[(i, i)].ln();
+            for j in 0..m {
+                if j <= i {
+                    chol[i * m + j] = l[(i, j)];
+                }
+                precision[i * m + j] = inv[(i, j)];
+            }
+        }
+        let is_diag = (0..m).all(|i| (0..m).all(|j| i == j || covariance[i * m + j] == 0.0));
+        let diag_precision = is_diag.then(|| (0..m).map(|i| 1.0 / covariance[i * m + i]).collect());
+        let log_normalizer = -0.5 * (m as f64 * (2.0 * std::f64::consts::PI).ln() + log_det);
+        Ok(Self {
+            mean,
+            theta,
+            covariance,
+            chol,
+            precision,
+            diag_precision,
+            log_normalizer,
+        })
+    }
+
+    /// Isotropic covariance `σ² I`: `a ~ N(μ_θ(s), σ² I)`.
+    pub fn isotropic(mean: MeanModel, theta: Vec<f64>, std_dev: f64) -> Result<Self> {
+        let m = mean.action_dim();
+        let mut cov = vec![0.0; m * m];
+        for i in 0..m {
+            cov[i * m + i] = std_dev * std_dev;
+        }
+        Self::new(mean, theta, cov)
+    }
+
+    /// The mean model.
+    pub fn mean_model(&self) -> &MeanModel {
+        &self.mean
+    }
+
+    /// The covariance Σ, row-major `m × m`.
+    pub fn covariance(&self) -> &[f64] {
+        &self.covariance
+    }
+
+    /// The gain `K` (`m × n`, row-major) with `μ = K s`, for both mean models.
+    pub fn gain_matrix(&self) -> Vec<f64> {
+        let (n, m) = (self.mean.state_dim(), self.mean.action_dim());
+        match self.mean {
+            MeanModel::Diagonal { .. } => {
+                let mut k = vec![0.0; m * n];
+                for j in 0..n {
+                    k[j * n + j] = self.theta[j];
+                }
+                k
+            }
+            MeanModel::Linear { .. } => self.theta.clone(),
+        }
+    }
+
+    /// Writes `μ_θ(state)` into `mean` (length `m`).
+    #[inline]
+    pub fn mean_action(&self, state: &[f64], mean: &mut [f64]) {
+        match self.mean {
+            MeanModel::Diagonal { dim } => {
+                for j in 0..dim {
+                    mean[j] = self.theta[j] * state[j];
+                }
+            }
+            MeanModel::Linear {
+                state_dim,
+                action_dim,
+            } => {
+                for j in 0..action_dim {
+                    let row = &self.theta[j * state_dim..(j + 1) * state_dim];
+                    mean[j] = row.iter().zip(state).map(|(k, s)| k * s).sum();
+                }
+            }
+        }
+    }
+
+    /// `r = Σ⁻¹ (a − μ)` into `r[..m]`, using `tmp[..m]` for `a − μ`.
+    #[inline]
+    fn whitened_residual(&self, state: &[f64], action: &[f64], r: &mut [f64], tmp: &mut [f64]) {
+        let m = self.mean.action_dim();
+        self.mean_action(state, tmp);
+        for j in 0..m {
+            tmp[j] = action[j] - tmp[j];
+        }
+        match &self.diag_precision {
+            Some(p) => {
+                for j in 0..m {
+                    r[j] = p[j] * tmp[j];
+                }
+            }
+            None => {
+                for i in 0..m {
+                    let row = &self.precision[i * m..(i + 1) * m];
+                    r[i] = row.iter().zip(&tmp[..m]).map(|(p, d)| p * d).sum();
+                }
+            }
+        }
+    }
+}
+
+impl ActionSampler for GaussianPolicy {
+    fn state_dim(&self) -> usize {
+        self.mean.state_dim()
+    }
+
+    fn action_dim(&self) -> usize {
+        self.mean.action_dim()
+    }
+
+    fn sample_action<R: Rng + ?Sized>(&self, state: &[f64], rng: &mut R, action: &mut [f64]) {
+        let m = self.mean.action_dim();
+        let mut z = [0.0f64; MAX_ACTION_DIM];
+        for zj in z.iter_mut().take(m) {
+            *zj = StandardNormal.sample(rng);
+        }
+        self.mean_action(state, action);
+        for i in 0..m {
+            let row = &self.chol[i * m..i * m + i + 1];
+            action[i] += row.iter().zip(&z[..=i]).map(|(l, z)| l * z).sum::<f64>();
+        }
+    }
+}
+
+impl DifferentiablePolicy for GaussianPolicy {
+    fn n_params(&self) -> usize {
+        self.theta.len()
+    }
+
+    fn params(&self) -> &[f64] {
+        &self.theta
+    }
+
+    fn set_params(&mut self, theta: &[f64]) -> Result<()> {
+        check_params(self.theta.len(), theta)?;
+        self.theta.copy_from_slice(theta);
+        Ok(())
+    }
+
+    fn log_density(&self, state: &[f64], action: &[f64]) -> f64 {
+        let m = self.mean.action_dim();
+        let mut r = [0.0f64; MAX_ACTION_DIM];
+        let mut diff = [0.0f64; MAX_ACTION_DIM];
+        self.whitened_residual(state, action, &mut r, &mut diff);
+        let quad: f64 = r[..m].iter().zip(&diff[..m]).map(|(a, b)| a * b).sum();
+        self.log_normalizer - 0.5 * quad
+    }
+
+    fn score(&self, state: &[f64], action: &[f64], out: &mut [f64]) {
+        let mut r = [0.0f64; MAX_ACTION_DIM];
+        let mut diff = [0.0f64; MAX_ACTION_DIM];
+        self.whitened_residual(state, action, &mut r, &mut diff);
+        match self.mean {
+            MeanModel::Diagonal { dim } => {
+                for p in 0..dim {
+                    out[p] = state[p] * r[p];
+                }
+            }
+            MeanModel::Linear {
+                state_dim,
+                action_dim,
+            } => {
+                for j in 0..action_dim {
+                    for k in 0..state_dim {
+                        out[j * state_dim + k] = r[j] * state[k];
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use girl_mdp::rng::stream;
+    use proptest::prelude::*;
+
+    /// Central finite difference of the log-density in θ.
+    fn fd_score(policy: &GaussianPolicy, s: &[f64], a: &[f64]) -> Vec<f64> {
+        let theta = policy.params().to_vec();
+        (0..theta.len())
+            .map(|p| {
+                let h = 1e-5 * theta[p].abs().max(1.0);
+                let mut plus = policy.clone();
+                let mut minus = policy.clone();
+                let mut t = theta.clone();
+                t[p] += h;
+                plus.set_params(&t).unwrap();
+                t[p] -= 2.0 * h;
+                minus.set_params(&t).unwrap();
+                (plus.log_density(s, a) - minus.log_density(s, a)) / (2.0 * h)
+            })
+            .collect()
+    }
+
+    /// A random SPD matrix `B Bᵀ + 0.5 I` from entries in [-1, 1].
+    fn spd(m: usize, entries: &[f64]) -> Vec<f64> {
+        let mut c = vec![0.0; m * m];
+        for i in 0..m {
+            for j in 0..m {
+                c[i * m + j] = (0..m)
+                    .map(|k| entries[i * m + k] * entries[j * m + k])
+                    .sum();
+            }
+            c[i * m + i] += 0.5;
+        }
+        c
+    }
+
+    fn check_score(policy: &GaussianPolicy, s: &[f64], a: &[f64]) {
+        let mut g = vec![0.0; policy.n_params()];
+        policy.score(s, a, &mut g);
+        let fd = fd_score(policy, s, a);
+        for (x, y) in g.iter().zip(&fd) {
+            let tol = 1e-6 * x.abs().max(y.abs()).max(1.0);
+            assert!(
+                (x - y).abs() <= tol,
+                "score {g:?} vs finite differences {fd:?}"
+            );
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, rng_seed: proptest::test_runner::RngSeed::Fixed(11), ..ProptestConfig::default() })]
+
+        #[test]
+        fn diagonal_score_matches_finite_differences(
+            n in 1usize..5,
+            values in proptest::collection::vec(-2.0f64..2.0, 64),
+            full_cov in any::<bool>(),
+        ) {
+            let theta = values[..n].to_vec();
+            let s = &values[8..8 + n];
+            let a = &values[16..16 + n];
+            let cov = if full_cov { spd(n, &values[24..24 + n * n]) } else {
+                let mut c = vec![0.0; n * n];
+                for i in 0..n { c[i * n + i] = 0.3 + values[40 + i].abs(); }
+                c
+            };
+            let p = GaussianPolicy::new(MeanModel::Diagonal { dim: n }, theta, cov).unwrap();
+            check_score(&p, s, a);
+        }
+
+        #[test]
+        fn linear_score_matches_finite_differences(
+            n in 1usize..4,
+            m in 1usize..4,
+            values in proptest::collection::vec(-2.0f64..2.0, 64),
+        ) {
+            let theta = values[..n * m].to_vec();
+            let s = &values[20..20 + n];
+            let a = &values[24..24 + m];
+            let cov = spd(m, &values[30..30 + m * m]);
+            let p = GaussianPolicy::new(MeanModel::Linear { state_dim: n, action_dim: m }, theta, cov).unwrap();
+            check_score(&p, s, a);
+        }
+    }
+
+    #[test]
+    fn log_density_matches_the_closed_form_in_one_dimension() {
+        let p = GaussianPolicy::isotropic(MeanModel::Diagonal { dim: 1 }, vec![-0.5], 2.0).unwrap();
+        let (s, a) = (3.0, 0.25);
+        let mu = -1.5;
+        let expected = -0.5 * ((a - mu) / 2.0f64).powi(2)
+            - (2.0f64 * (2.0 * std::f64::consts::PI).sqrt()).ln();
+        assert!((p.log_density(&[s], &[a]) - expected).abs() < 1e-14);
+    }
+
+    #[test]
+    fn samples_have_the_requested_mean_and_covariance() {
+        let cov = vec![1.0, 0.6, 0.6, 2.0];
+        let p = GaussianPolicy::new(
+            MeanModel::Linear {
+                state_dim: 2,
+                action_dim: 2,
+            },
+            vec![1.0, 0.0, 0.5, -1.0],
+            cov.clone(),
+        )
+        .unwrap();
+        let s = [1.0, 2.0];
+        let mut rng = stream(3, 0);
+        let n = 20_000;
+        let mut a = [0.0; 2];
+        let (mut m0, mut m1, mut c00, mut c01, mut c11) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for _ in 0..n {
+            p.sample_action(&s, &mut rng, &mut a);
+            let (d0, d1) = (a[0] - 1.0, a[1] - (-1.5));
+            m0 += d0;
+            m1 += d1;
+            c00 += d0 * d0;
+            c01 += d0 * d1;
+            c11 += d1 * d1;
+        }
+        let nf = n as f64;
+        // Standard errors: sqrt(Σ_jj / n) for means, about sqrt(2) Σ_jj / sqrt(n) for variances.
+        assert!((m0 / nf).abs() < 4.0 * (1.0 / nf).sqrt());
+        assert!((m1 / nf).abs() < 4.0 * (2.0 / nf).sqrt());
+        assert!((c00 / nf - 1.0).abs() < 4.0 * 2f64.sqrt() / nf.sqrt());
+        assert!((c11 / nf - 2.0).abs() < 4.0 * 2.0 * 2f64.sqrt() / nf.sqrt());
+        assert!((c01 / nf - 0.6).abs() < 4.0 * (1.0f64 * 2.0 + 0.36).sqrt() / nf.sqrt());
+    }
+
+    #[test]
+    fn bad_inputs_are_typed_errors() {
+        let d = MeanModel::Diagonal { dim: 2 };
+        assert_eq!(
+            GaussianPolicy::isotropic(d.clone(), vec![0.0], 1.0),
+            Err(PolicyError::ParamLength {
+                expected: 2,
+                found: 1
+            })
+        );
+        assert!(matches!(
+            GaussianPolicy::isotropic(d.clone(), vec![0.0, f64::NAN], 1.0),
+            Err(PolicyError::NonFiniteParam { index: 1, .. })
+        ));
+        assert!(matches!(
+            GaussianPolicy::new(d.clone(), vec![0.0; 2], vec![1.0, 2.0, 2.0, 1.0]),
+            Err(PolicyError::CovarianceNotPositiveDefinite(_))
+        ));
+        assert!(matches!(
+            GaussianPolicy::new(d.clone(), vec![0.0; 2], vec![1.0, 0.5, 0.0, 1.0]),
+            Err(PolicyError::CovarianceNotPositiveDefinite(_))
+        ));
+        assert!(matches!(
+            GaussianPolicy::new(d, vec![0.0; 2], vec![1.0; 3]),
+            Err(PolicyError::CovarianceShape { .. })
+        ));
+    }
+
+    #[test]
+    fn errors_are_send_and_sync() {
+        fn assert_send_sync<T: Send + Sync + std::error::Error>() {}
+        assert_send_sync::<PolicyError>();
+        assert_send_sync::<girl_mdp::MdpError>();
+    }
+}

@@ -1,0 +1,1 @@
+//! girl-solve (under construction).

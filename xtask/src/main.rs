@@ -1,0 +1,3 @@
+//! Repository automation (`cargo xtask reproduce`).
+
+fn main() {}
