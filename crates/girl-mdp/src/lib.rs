@@ -5,7 +5,10 @@
 //! and [`StateActionFeatures`] traits, [`rollout`] to turn a policy and an environment into a
 //! dataset, and the seeded random-stream helper [`rng::stream`].
 //!
-//! What never belongs here: policies' derivatives, gradient estimation, solvers, file I/O or
+//! It also parses and writes the demonstration file formats ([`formats`]: CSV and NumPy `.npz`)
+//! from readers and to writers; it never opens files itself.
+//!
+//! What never belongs here: policies' derivatives, gradient estimation, solvers, opening files,
 //! printing. This crate is the bottom layer and depends on no other `girl-*` crate.
 //!
 //! Notation follows Pirotta & Restelli (AAAI 2016) and `settings.md` §1: episodes `i = 1..N`,
@@ -14,6 +17,7 @@
 mod dataset;
 mod env;
 mod error;
+pub mod formats;
 pub mod rng;
 
 pub use dataset::{Dataset, DatasetBuilder, Episode};

@@ -1,0 +1,337 @@
+//! Demonstrations from a NumPy `.npz` archive (`docs/formats.md`).
+
+use std::io::{Read, Seek};
+
+use crate::{Dataset, MdpError};
+
+use super::{FormatError, FormatErrorKind, Location};
+
+/// A decoded `.npy` array: values converted to `f64`, row-major, with its shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NpyArray {
+    /// Shape (empty for a scalar).
+    pub shape: Vec<usize>,
+    /// Values in C (row-major) order.
+    pub data: Vec<f64>,
+}
+
+fn npy_err(
+    source: &str,
+    array: &str,
+    kind: FormatErrorKind,
+    msg: impl Into<String>,
+) -> FormatError {
+    FormatError {
+        location: Location {
+            source: format!("{source} (array '{array}')"),
+            line: None,
+            column: None,
+        },
+        kind,
+        message: msg.into(),
+    }
+}
+
+/// Extracts the value of `key` from the header dict literal, e.g. `'descr': '<f8'`.
+fn header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
+    let start = header.find(&format!("'{key}'"))? + key.len() + 2;
+    let rest = header[start..].trim_start().strip_prefix(':')?.trim_start();
+    let end = if rest.starts_with('(') {
+        rest.find(')')? + 1
+    } else if let Some(inner) = rest.strip_prefix('\'') {
+        inner.find('\'')? + 2
+    } else {
+        rest.find([',', '}']).unwrap_or(rest.len())
+    };
+    Some(rest[..end].trim())
+}
+
+/// Parses one `.npy` file (format versions 1-3; dtypes bool, signed/unsigned integers of 1-8
+/// bytes, float32, float64, either byte order; C or Fortran order).
+pub fn parse_npy(bytes: &[u8], source: &str, array: &str) -> Result<NpyArray, FormatError> {
+    let bad = |msg: &str| npy_err(source, array, FormatErrorKind::Syntax, msg);
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(bad("not a .npy array (bad magic)"));
+    }
+    let major = bytes[6];
+    let (header_len, offset) = match major {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10usize),
+        2 | 3 => {
+            if bytes.len() < 12 {
+                return Err(bad("truncated header"));
+            }
+            (
+                u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+                12,
+            )
+        }
+        v => return Err(bad(&format!("unsupported .npy version {v}"))),
+    };
+    let header_end = offset
+        .checked_add(header_len)
+        .filter(|&e| e <= bytes.len())
+        .ok_or_else(|| bad("truncated header"))?;
+    let header =
+        std::str::from_utf8(&bytes[offset..header_end]).map_err(|_| bad("header is not text"))?;
+    let descr = header_value(header, "descr")
+        .and_then(|d| d.strip_prefix('\'')?.strip_suffix('\''))
+        .ok_or_else(|| bad("header has no 'descr'"))?;
+    let fortran = match header_value(header, "fortran_order") {
+        Some("True") => true,
+        Some("False") => false,
+        _ => return Err(bad("header has no valid 'fortran_order'")),
+    };
+    let shape_text = header_value(header, "shape")
+        .and_then(|s| s.strip_prefix('(')?.strip_suffix(')'))
+        .ok_or_else(|| bad("header has no valid 'shape'"))?;
+    let shape = shape_text
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<usize>().map_err(|_| bad("invalid shape")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let count = shape
+        .iter()
+        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+        .ok_or_else(|| bad("shape overflows"))?;
+    let (order, kind, size) = {
+        let mut chars = descr.chars();
+        let order = chars.next().ok_or_else(|| bad("empty descr"))?;
+        let kind = chars.next().ok_or_else(|| bad("invalid descr"))?;
+        let size: usize = chars
+            .as_str()
+            .parse()
+            .map_err(|_| bad(&format!("unsupported dtype '{descr}'")))?;
+        (order, kind, size)
+    };
+    let big = match order {
+        '<' | '|' | '=' => false,
+        '>' => true,
+        _ => return Err(bad(&format!("unsupported dtype '{descr}'"))),
+    };
+    let supported = matches!(
+        (kind, size),
+        ('f', 4 | 8) | ('i' | 'u', 1 | 2 | 4 | 8) | ('b', 1)
+    );
+    if !supported {
+        return Err(bad(&format!(
+            "unsupported dtype '{descr}' (use float64, float32, integers or bool)"
+        )));
+    }
+    let body = &bytes[header_end..];
+    let needed = count
+        .checked_mul(size)
+        .ok_or_else(|| bad("shape overflows"))?;
+    if body.len() < needed {
+        return Err(bad(&format!(
+            "data is truncated: {} bytes for {count} values of {size} bytes",
+            body.len()
+        )));
+    }
+    let mut data = Vec::with_capacity(count);
+    for chunk in body[..needed].chunks_exact(size) {
+        let mut buf = [0u8; 8];
+        buf[..size].copy_from_slice(chunk);
+        if big {
+            buf[..size].reverse();
+        }
+        let v = match (kind, size) {
+            ('f', 8) => f64::from_le_bytes(buf),
+            ('f', 4) => f64::from(f32::from_le_bytes([buf[0], buf[1], buf[2], buf[3]])),
+            ('u', _) | ('b', _) => u64::from_le_bytes(buf) as f64,
+            ('i', _) => {
+                // Sign-extend from `size` bytes.
+                let shift = 64 - 8 * size as u32;
+                ((u64::from_le_bytes(buf) << shift) as i64 >> shift) as f64
+            }
+            _ => unreachable!("dtype checked above"),
+        };
+        data.push(v);
+    }
+    if fortran && shape.len() == 2 {
+        let (r, c) = (shape[0], shape[1]);
+        let mut cdata = vec![0.0; count];
+        for i in 0..r {
+            for j in 0..c {
+                cdata[i * c + j] = data[j * r + i];
+            }
+        }
+        data = cdata;
+    } else if fortran && shape.len() > 2 {
+        return Err(bad(
+            "Fortran-order arrays of more than 2 dimensions are not supported",
+        ));
+    }
+    Ok(NpyArray { shape, data })
+}
+
+/// Reads demonstrations from a `.npz` archive with arrays `obs` (`total_steps × n`), `acts`
+/// (`total_steps × m`), `phi` (`total_steps × q`) — 1-D arrays mean dimension 1 — and either
+/// `episode_starts` (N offsets of each episode's first row, starting at 0) or `indices` (the
+/// N−1 split points, as `numpy.split` uses them); optional `terminal` (N booleans).
+pub fn read_demonstrations_npz<R: Read + Seek>(
+    reader: R,
+    source: &str,
+) -> Result<Dataset, FormatError> {
+    let whole = |kind, msg: String| FormatError {
+        location: Location {
+            source: source.to_string(),
+            line: None,
+            column: None,
+        },
+        kind,
+        message: msg,
+    };
+    let mut archive = zip::ZipArchive::new(reader).map_err(|e| {
+        whole(
+            FormatErrorKind::Syntax,
+            format!("not a valid .npz (zip) archive: {e}"),
+        )
+    })?;
+    let mut load = |name: &str| -> Result<Option<NpyArray>, FormatError> {
+        let file_name = format!("{name}.npy");
+        let mut entry = match archive.by_name(&file_name) {
+            Ok(e) => e,
+            Err(zip::result::ZipError::FileNotFound) => return Ok(None),
+            Err(e) => {
+                return Err(npy_err(
+                    source,
+                    name,
+                    FormatErrorKind::Syntax,
+                    e.to_string(),
+                ));
+            }
+        };
+        let mut bytes = Vec::new();
+        entry
+            .read_to_end(&mut bytes)
+            .map_err(|e| npy_err(source, name, FormatErrorKind::Syntax, e.to_string()))?;
+        parse_npy(&bytes, source, name).map(Some)
+    };
+    let missing = |name: &str| {
+        whole(
+            FormatErrorKind::MissingColumn,
+            format!("missing array '{name}'"),
+        )
+    };
+    let obs = load("obs")?.ok_or_else(|| missing("obs"))?;
+    let acts = load("acts")?.ok_or_else(|| missing("acts"))?;
+    let phi = load("phi")?.ok_or_else(|| missing("phi"))?;
+    let starts = load("episode_starts")?;
+    let indices = load("indices")?;
+    let terminal = load("terminal")?;
+
+    let matrix = |a: &NpyArray, name: &str| -> Result<(usize, usize), FormatError> {
+        match a.shape.as_slice() {
+            [t] => Ok((*t, 1)),
+            [t, c] => Ok((*t, *c)),
+            s => Err(npy_err(
+                source,
+                name,
+                FormatErrorKind::Dataset,
+                format!("expected a 1-D or 2-D array, found shape {s:?}"),
+            )),
+        }
+    };
+    let (t_obs, n) = matrix(&obs, "obs")?;
+    let (t_acts, m) = matrix(&acts, "acts")?;
+    let (t_phi, q) = matrix(&phi, "phi")?;
+    if t_obs == 0 {
+        return Err(whole(FormatErrorKind::Empty, "'obs' has no rows".into()));
+    }
+    for (t, name) in [(t_acts, "acts"), (t_phi, "phi")] {
+        if t != t_obs {
+            return Err(npy_err(
+                source,
+                name,
+                FormatErrorKind::Dataset,
+                format!("has {t} rows but 'obs' has {t_obs}"),
+            ));
+        }
+    }
+    let as_index = |v: f64, name: &str| -> Result<usize, FormatError> {
+        if v.fract() == 0.0 && v >= 0.0 && v <= t_obs as f64 {
+            Ok(v as usize)
+        } else {
+            Err(npy_err(
+                source,
+                name,
+                FormatErrorKind::Order,
+                format!("{v} is not a row index in 0..={t_obs}"),
+            ))
+        }
+    };
+    let mut offsets: Vec<usize> = match (starts, indices) {
+        (Some(_), Some(_)) => {
+            return Err(whole(
+                FormatErrorKind::Dataset,
+                "give either 'episode_starts' or 'indices', not both".into(),
+            ));
+        }
+        (None, None) => return Err(missing("episode_starts' or 'indices")),
+        (Some(s), None) => {
+            let o = s
+                .data
+                .iter()
+                .map(|&v| as_index(v, "episode_starts"))
+                .collect::<Result<Vec<_>, _>>()?;
+            if o.first() != Some(&0) {
+                return Err(npy_err(
+                    source,
+                    "episode_starts",
+                    FormatErrorKind::Order,
+                    "must start with 0",
+                ));
+            }
+            o
+        }
+        (None, Some(s)) => std::iter::once(Ok(0))
+            .chain(s.data.iter().map(|&v| as_index(v, "indices")))
+            .collect::<Result<Vec<_>, _>>()?,
+    };
+    offsets.push(t_obs);
+    if let Some(i) = offsets.windows(2).position(|w| w[1] <= w[0]) {
+        return Err(whole(
+            FormatErrorKind::Order,
+            format!(
+                "episode {i} is empty or the episode boundaries are not increasing (rows {} and {})",
+                offsets[i],
+                offsets[i + 1]
+            ),
+        ));
+    }
+    let n_episodes = offsets.len() - 1;
+    let terminal = match terminal {
+        None => vec![false; n_episodes],
+        Some(t) => {
+            if t.data.len() != n_episodes {
+                return Err(npy_err(
+                    source,
+                    "terminal",
+                    FormatErrorKind::Terminal,
+                    format!("has {} entries for {n_episodes} episodes", t.data.len()),
+                ));
+            }
+            t.data
+                .iter()
+                .map(|&v| match v {
+                    0.0 => Ok(false),
+                    1.0 => Ok(true),
+                    other => Err(npy_err(
+                        source,
+                        "terminal",
+                        FormatErrorKind::Terminal,
+                        format!("entries must be 0/1 or booleans, found {other}"),
+                    )),
+                })
+                .collect::<Result<Vec<_>, _>>()?
+        }
+    };
+    Dataset::new(n, m, q, obs.data, acts.data, phi.data, offsets, terminal).map_err(|e| {
+        let kind = match e {
+            MdpError::NonFinite { .. } => FormatErrorKind::NonFinite,
+            _ => FormatErrorKind::Dataset,
+        };
+        whole(kind, e.to_string())
+    })
+}
