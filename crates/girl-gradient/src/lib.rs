@@ -1,1 +1,147 @@
-//! girl-gradient (under construction).
+//! Policy-gradient estimators returning the per-feature Jacobian `D = D_θ J ∈ R^{d×q}`.
+//!
+//! Column `r` of `D` is the policy gradient `∂J_r/∂θ` of the expected discounted return of
+//! reward feature `r`; the gradient for linear reward weights `ω` is `Dω` (Pirotta & Restelli,
+//! AAAI 2016, "Gradient Inverse Reinforcement Learning"; `settings.md` §1, §3). The five
+//! estimators of the paper are provided ([`Estimator`]): REINFORCE (R), REINFORCE with the
+//! optimal baseline (RB), GPOMDP (G), GPOMDP with the optimal per-step baseline (GB) and eNAC.
+//! All are linear in the reward, baselines included, so each computes the whole Jacobian for all
+//! `q` features in one pass over the dataset, with no allocation per step.
+//!
+//! Notation (`settings.md` §1): episodes `i = 1..N` of lengths `T_i`, score
+//! `g_t = ∇_θ log π_θ(a_t|s_t)`, running score `S_t = Σ_{k≤t} g_k` (undiscounted), episode score
+//! `S = S_{T−1}`, per-step rewards `φ_r(t)` (by default the dataset's reward features, see
+//! [`StepRewards`]), discounted feature return `R_{i,r} = Σ_t γᵗ φ_r(t)`. Every estimator divides
+//! by `N`.
+//!
+//! Entry points:
+//! - [`jacobian`] / [`jacobian_with_rewards`]: the fast path, only `D`;
+//! - [`estimate`] / [`estimate_with_rewards`]: `D` with standard errors and per-column
+//!   covariances ([`GradientEstimate`]);
+//! - [`Workspace`]: the same with reusable accumulators, for repeated calls on one dataset
+//!   (GIRL's hundreds of evaluations) without allocating.
+//!
+//! What belongs here: the estimators, their standard errors, the [`StepRewards`] abstraction of
+//! the per-step reward. What never belongs here: girl-gradient never simulates an environment
+//! (data arrive as a [`girl_mdp::Dataset`]; simulation appears only in this crate's tests and
+//! benches, through `girl-envs`), never draws random numbers, never prints or writes files, and
+//! knows nothing about reward recovery (that is `girl-solve`).
+
+mod enac;
+mod error;
+mod estimator;
+mod rewards;
+mod workspace;
+
+use faer::Mat;
+use girl_mdp::Dataset;
+use girl_policy::DifferentiablePolicy;
+
+pub use enac::ENAC_RELATIVE_TOLERANCE;
+pub use error::{GradientError, Quantity};
+pub use estimator::{Estimator, ParseEstimatorError};
+pub use rewards::{DatasetFeatures, StepRewards};
+pub use workspace::Workspace;
+
+/// Result alias for this crate.
+pub type Result<T, E = GradientError> = std::result::Result<T, E>;
+
+/// A Jacobian estimate with its sampling uncertainty, from [`estimate`].
+///
+/// **R, RB, G, GB.** The estimate is the mean of per-episode contributions,
+/// `D = (1/N) Σ_i c_i`, with the baselines held at their full-sample values (`settings.md` §3,
+/// "Standard errors"):
+/// R: `c_{i,p,r} = S_p⁽ⁱ⁾ R_{i,r}`; RB: `S_p⁽ⁱ⁾ (R_{i,r} − b_{p,r})`;
+/// G: `Σ_t S_{t,p}⁽ⁱ⁾ γᵗ φ_r(t)`; GB: `Σ_t S_{t,p}⁽ⁱ⁾ (γᵗ φ_r(t) − b_{p,r,t})`.
+/// Then `stderr_{p,r} = sd_{ddof=1}(c_{·,p,r}) / √N` and
+/// `covariance[r] = Ĉ_r = cov_{ddof=1}(c_{·,·,r})` (`d × d`), the per-episode covariance:
+/// `Ĉ_r / N` estimates the covariance of column `r` of `D`. (With baselines held fixed this
+/// ignores the baselines' own sampling noise, an `O(1/N)` effect.)
+///
+/// **eNAC.** With `Ψ` the `N × (d+1)` design of rows `ψ_iᵀ`, `x_r` the least-squares
+/// coefficients and `RSS_r` the residual sum of squares: `σ̂_r² = RSS_r / (N − rank Ψ)`,
+/// `Cov(x_r) = σ̂_r² (ΨᵀΨ)⁺`, `stderr_{p,r} = √Cov(x_r)_{pp}` for `p < d`, and
+/// `covariance[r] = N · Cov(x_r)` restricted to the first `d` coordinates, so that, as for the
+/// other estimators, `covariance[r] / N` is the covariance of column `r` of the estimate.
+///
+/// `stderr` and `covariance` are `None` when undefined: `N = 1`, or for eNAC `N ≤ rank Ψ`
+/// (a warning says so).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GradientEstimate {
+    /// The `d × q` Jacobian estimate `D`.
+    pub jacobian: Mat<f64>,
+    /// `d × q` standard errors of the entries of `D` (see the type's documentation).
+    pub stderr: Option<Mat<f64>>,
+    /// `q` matrices `d × d`: the per-episode covariance `Ĉ_r` of column `r`
+    /// (`Ĉ_r / N` is the covariance of the estimate of column `r`).
+    pub covariance: Option<Vec<Mat<f64>>>,
+    /// Number of episodes `N`.
+    pub n_episodes: usize,
+    /// The estimator used.
+    pub estimator: Estimator,
+    /// Human-readable notes, e.g. that the eNAC normal equations were singular and a
+    /// pseudo-inverse was used, or why standard errors are undefined.
+    pub warnings: Vec<String>,
+}
+
+/// The `d × q` Jacobian `D` estimated by `estimator` from `data` (the fast path: one pass, no
+/// standard errors), with the dataset's reward features as rewards and discount `gamma`.
+///
+/// The formulas are on the [`Estimator`] variants (`settings.md` §3). Errors: `gamma ∉ (0, 1]`
+/// ([`GradientError::InvalidDiscount`]), policy and dataset dimensions disagreeing
+/// ([`GradientError::DimensionMismatch`]), `N < 2` for RB and GB
+/// ([`GradientError::TooFewEpisodes`]), a non-finite score ([`GradientError::NonFinite`]).
+/// For eNAC with singular normal equations the pseudo-inverse is used silently; [`estimate`]
+/// reports it.
+pub fn jacobian<P>(estimator: Estimator, data: &Dataset, policy: &P, gamma: f64) -> Result<Mat<f64>>
+where
+    P: DifferentiablePolicy + ?Sized,
+{
+    Workspace::new().jacobian(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+}
+
+/// [`jacobian`] plus standard errors and per-column covariances ([`GradientEstimate`]), from a
+/// second pass over stored per-episode quantities (GB recomputes the running scores).
+pub fn estimate<P>(
+    estimator: Estimator,
+    data: &Dataset,
+    policy: &P,
+    gamma: f64,
+) -> Result<GradientEstimate>
+where
+    P: DifferentiablePolicy + ?Sized,
+{
+    Workspace::new().estimate(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+}
+
+/// [`jacobian`] with an explicit reward source: `q = rewards.dim()` columns, column `r` the
+/// gradient for the per-step reward `rewards(·)[r]`. A non-finite reward is a
+/// [`GradientError::NonFinite`].
+pub fn jacobian_with_rewards<P, W>(
+    estimator: Estimator,
+    data: &Dataset,
+    policy: &P,
+    gamma: f64,
+    rewards: &W,
+) -> Result<Mat<f64>>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    Workspace::new().jacobian(estimator, data, policy, gamma, rewards)
+}
+
+/// [`estimate`] with an explicit reward source (`q = rewards.dim()`).
+pub fn estimate_with_rewards<P, W>(
+    estimator: Estimator,
+    data: &Dataset,
+    policy: &P,
+    gamma: f64,
+    rewards: &W,
+) -> Result<GradientEstimate>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    Workspace::new().estimate(estimator, data, policy, gamma, rewards)
+}

@@ -1,0 +1,74 @@
+use std::fmt;
+
+use crate::Estimator;
+
+/// Which per-step quantity was not finite in a [`GradientError::NonFinite`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// The policy score `g_t = ∇_θ log π_θ(a_t|s_t)`.
+    Score,
+    /// A per-step reward from the [`StepRewards`](crate::StepRewards) source.
+    Reward,
+}
+
+impl fmt::Display for Quantity {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Quantity::Score => "score",
+            Quantity::Reward => "reward",
+        })
+    }
+}
+
+/// Everything that can go wrong while estimating a policy gradient.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum GradientError {
+    /// An error from the data layer.
+    #[error(transparent)]
+    Mdp(#[from] girl_mdp::MdpError),
+    /// A baseline estimator (RB, GB) was given fewer than two episodes: with `N = 1` each
+    /// baseline equals the sample and the estimate is identically 0 (`settings.md` §3).
+    #[error(
+        "the {estimator} estimator needs at least 2 episodes, got {n_episodes} (with one episode \
+         its baseline equals the sample and the estimate is identically 0)"
+    )]
+    TooFewEpisodes {
+        /// The estimator asked for.
+        estimator: Estimator,
+        /// Episodes in the dataset.
+        n_episodes: usize,
+    },
+    /// Policy, dataset, reward source or output buffer disagree on a dimension.
+    #[error("dimension mismatch: {what} is {found}, expected {expected}")]
+    DimensionMismatch {
+        /// What was compared, e.g. "policy state dimension".
+        what: &'static str,
+        /// The dimension required by the dataset (or by the estimate).
+        expected: usize,
+        /// The dimension found.
+        found: usize,
+    },
+    /// The discount factor is not in `(0, 1]`.
+    #[error("the discount factor must be in (0, 1], got {0}")]
+    InvalidDiscount(f64),
+    /// The policy score or a reward is NaN or infinite at some step.
+    #[error(
+        "non-finite {quantity} component {component} at episode {episode}, step {step} ({value})"
+    )]
+    NonFinite {
+        /// Score or reward.
+        quantity: Quantity,
+        /// 0-based episode index.
+        episode: usize,
+        /// 0-based step within the episode.
+        step: usize,
+        /// 0-based component.
+        component: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// A dense linear-algebra routine (the eNAC SVD) did not converge.
+    #[error("linear algebra failure: {0}")]
+    LinearAlgebra(String),
+}
