@@ -34,4 +34,67 @@ pub enum PolicyError {
     /// A dimension is zero or too large.
     #[error("invalid dimension: {0}")]
     Dimension(String),
+    /// A state basis has invalid parameters (non-finite centres, non-positive widths, …).
+    #[error("invalid state basis: {0}")]
+    InvalidBasis(String),
+    /// The least-squares design matrix of a Gaussian MLE is rank-deficient and no ridge was
+    /// given: the maximum-likelihood θ is not unique.
+    #[error(
+        "the design matrix has rank {rank} but the policy has {n_params} parameters: \
+         the maximum-likelihood estimate is not unique (add a ridge penalty or more varied states)"
+    )]
+    RankDeficient {
+        /// Numerical rank found (singular values above the stated tolerance).
+        rank: usize,
+        /// Number of parameters `d`.
+        n_params: usize,
+    },
+    /// A dataset does not match the policy's dimensions.
+    #[error("the dataset's {what} is {found}, the policy expects {expected}")]
+    DatasetShape {
+        /// Which dimension.
+        what: &'static str,
+        /// What the policy expects.
+        expected: usize,
+        /// What the dataset has.
+        found: usize,
+    },
+    /// A discrete action is not an integer.
+    #[error("the action at episode {episode}, step {step} is {value}, not an integer")]
+    NonIntegralAction {
+        /// 0-based episode index.
+        episode: usize,
+        /// 0-based step within the episode.
+        step: usize,
+        /// The action found.
+        value: f64,
+    },
+    /// A discrete action is outside `0..n_actions`.
+    #[error("the action at episode {episode}, step {step} is {value}, not one of 0..{n_actions}")]
+    ActionOutOfRange {
+        /// 0-based episode index.
+        episode: usize,
+        /// 0-based step within the episode.
+        step: usize,
+        /// The action found.
+        value: f64,
+        /// Number of actions.
+        n_actions: usize,
+    },
+    /// Per-step weights are invalid (wrong count, negative, non-finite or all zero).
+    #[error("invalid sample weights: {0}")]
+    InvalidWeights(String),
+    /// A fitting hyper-parameter is out of its domain.
+    #[error("invalid value {value} for {name}: {reason}")]
+    InvalidHyperParameter {
+        /// Parameter name.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// The valid domain.
+        reason: &'static str,
+    },
+    /// A matrix decomposition failed (e.g. a Hessian that is not positive definite).
+    #[error("linear algebra failure: {0}")]
+    Linalg(String),
 }

@@ -3,6 +3,7 @@ use faer::{Mat, Side};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::basis::{StateBasis, StateBasisKind, for_each_block};
 use crate::{ActionSampler, DifferentiablePolicy, PolicyError, Result};
 
 /// Largest action dimension a [`GaussianPolicy`] accepts: per-step temporaries live on the stack
@@ -10,6 +11,10 @@ use crate::{ActionSampler, DifferentiablePolicy, PolicyError, Result};
 pub const MAX_ACTION_DIM: usize = 64;
 
 /// How the mean `μ_θ(s)` of a [`GaussianPolicy`] depends on the state; always linear in θ.
+///
+/// Every model is `μ_θ(s) = X(s) θ` with an `m × d` design `X(s)`: `diag(s)` for
+/// [`Diagonal`](Self::Diagonal), `I_m ⊗ sᵀ` for [`Linear`](Self::Linear) and `I_m ⊗ ψ(s)ᵀ` for
+/// [`Features`](Self::Features) (paper, "Approximated Expert's Policy Parameters"; settings §7.4).
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum MeanModel {
@@ -25,30 +30,64 @@ pub enum MeanModel {
         /// Action dimension `m`.
         action_dim: usize,
     },
+    /// `μ_j = θ_jᵀ ψ(s)` over a state basis `ψ(s) ∈ R^k`, `θ = [θ_0 (k), θ_1 (k), …]`
+    /// (`d = m·k`, entry `j·k + l` multiplies `ψ_l`): settings §7.4's linear, degree-3 polynomial
+    /// and RBF means.
+    Features {
+        /// The state basis `ψ`.
+        basis: StateBasisKind,
+        /// Action dimension `m`.
+        action_dim: usize,
+    },
 }
 
 impl MeanModel {
-    fn state_dim(&self) -> usize {
-        match *self {
-            MeanModel::Diagonal { dim } => dim,
-            MeanModel::Linear { state_dim, .. } => state_dim,
+    /// `μ = θᵀψ(s)` for a one-dimensional action over `basis` (`d = k`).
+    pub fn features(basis: impl Into<StateBasisKind>) -> Self {
+        MeanModel::Features {
+            basis: basis.into(),
+            action_dim: 1,
         }
     }
 
-    fn action_dim(&self) -> usize {
-        match *self {
-            MeanModel::Diagonal { dim } => dim,
-            MeanModel::Linear { action_dim, .. } => action_dim,
+    /// State dimension `n`.
+    pub fn state_dim(&self) -> usize {
+        match self {
+            MeanModel::Diagonal { dim } => *dim,
+            MeanModel::Linear { state_dim, .. } => *state_dim,
+            MeanModel::Features { basis, .. } => basis.state_dim(),
         }
     }
 
-    fn n_params(&self) -> usize {
-        match *self {
-            MeanModel::Diagonal { dim } => dim,
+    /// Action dimension `m`.
+    pub fn action_dim(&self) -> usize {
+        match self {
+            MeanModel::Diagonal { dim } => *dim,
+            MeanModel::Linear { action_dim, .. } | MeanModel::Features { action_dim, .. } => {
+                *action_dim
+            }
+        }
+    }
+
+    /// Number of parameters `d`: `n`, `m·n` and `m·k` respectively.
+    pub fn n_params(&self) -> usize {
+        match self {
+            MeanModel::Diagonal { dim } => *dim,
             MeanModel::Linear {
                 state_dim,
                 action_dim,
             } => state_dim * action_dim,
+            MeanModel::Features { basis, action_dim } => basis.dim() * action_dim,
+        }
+    }
+
+    /// Number of regressors per action component: `1` (Diagonal: `μ_j = θ_j s_j`), `n` (Linear)
+    /// or `k` (Features).
+    pub(crate) fn regressor_dim(&self) -> usize {
+        match self {
+            MeanModel::Diagonal { .. } => 1,
+            MeanModel::Linear { state_dim, .. } => *state_dim,
+            MeanModel::Features { basis, .. } => basis.dim(),
         }
     }
 }
@@ -57,7 +96,12 @@ impl MeanModel {
 ///
 /// - `log π = −½ (a − μ)ᵀ Σ⁻¹ (a − μ) − ½ log det(2πΣ)`
 /// - score `∇_θ log π = (∂μ/∂θ)ᵀ Σ⁻¹ (a − μ)`; for [`MeanModel::Diagonal`] `g_p = s_p [Σ⁻¹(a − μ)]_p`,
-///   for [`MeanModel::Linear`] `g_{j·n+k} = [Σ⁻¹(a − μ)]_j s_k`.
+///   for [`MeanModel::Linear`] `g_{j·n+k} = [Σ⁻¹(a − μ)]_j s_k`, for [`MeanModel::Features`]
+///   `g_{j·k+l} = [Σ⁻¹(a − μ)]_j ψ_l(s)`.
+///
+/// The score is linear in `Σ⁻¹`: scaling a fixed covariance by `c` scales every score by `1/c`,
+/// so gradients for every reward weight scale alike and PGIRL's `ω̂` does not depend on the fixed
+/// variance (settings §7.4).
 ///
 /// Sampling draws `a = μ + L z`, `z ~ N(0, I)`, `Σ = L Lᵀ` (Cholesky, through faer), consuming
 /// `m` standard normals per step.
@@ -97,9 +141,9 @@ impl GaussianPolicy {
     /// `covariance` (`m × m`, row-major, symmetric positive definite).
     pub fn new(mean: MeanModel, theta: Vec<f64>, covariance: Vec<f64>) -> Result<Self> {
         let (n, m) = (mean.state_dim(), mean.action_dim());
-        if n == 0 || m == 0 {
+        if n == 0 || m == 0 || mean.regressor_dim() == 0 {
             return Err(PolicyError::Dimension(
-                "state and action dimensions must be positive".into(),
+                "state, action and basis dimensions must be positive".into(),
             ));
         }
         if m > MAX_ACTION_DIM {
@@ -182,7 +226,9 @@ impl GaussianPolicy {
         &self.covariance
     }
 
-    /// The gain `K` (`m × n`, row-major) with `μ = K s`, for both mean models.
+    /// The gain `K` (`m × n`, row-major) with `μ = K s` for [`MeanModel::Diagonal`] and
+    /// [`MeanModel::Linear`]; for [`MeanModel::Features`] the coefficient matrix (`m × k`,
+    /// row-major) with `μ = K ψ(s)`, i.e. θ itself.
     pub fn gain_matrix(&self) -> Vec<f64> {
         let (n, m) = (self.mean.state_dim(), self.mean.action_dim());
         match self.mean {
@@ -193,20 +239,25 @@ impl GaussianPolicy {
                 }
                 k
             }
-            MeanModel::Linear { .. } => self.theta.clone(),
+            MeanModel::Linear { .. } | MeanModel::Features { .. } => self.theta.clone(),
         }
+    }
+
+    /// The precision `Σ⁻¹`, row-major `m × m`.
+    pub fn precision(&self) -> &[f64] {
+        &self.precision
     }
 
     /// Writes `μ_θ(state)` into `mean` (length `m`).
     #[inline]
     pub fn mean_action(&self, state: &[f64], mean: &mut [f64]) {
-        match self.mean {
-            MeanModel::Diagonal { dim } => {
+        match &self.mean {
+            &MeanModel::Diagonal { dim } => {
                 for j in 0..dim {
                     mean[j] = self.theta[j] * state[j];
                 }
             }
-            MeanModel::Linear {
+            &MeanModel::Linear {
                 state_dim,
                 action_dim,
             } => {
@@ -215,14 +266,40 @@ impl GaussianPolicy {
                     mean[j] = row.iter().zip(state).map(|(k, s)| k * s).sum();
                 }
             }
+            MeanModel::Features { basis, action_dim } => {
+                let (k, m) = (basis.dim(), *action_dim);
+                mean[..m].fill(0.0);
+                for_each_block(basis, state, |first, psi| {
+                    for j in 0..m {
+                        let row = &self.theta[j * k + first..j * k + first + psi.len()];
+                        mean[j] += row.iter().zip(psi).map(|(t, p)| t * p).sum::<f64>();
+                    }
+                });
+            }
+        }
+    }
+
+    /// `μ_j = θ_jᵀψ` from already evaluated basis values `psi` (Features model only).
+    #[inline]
+    fn mean_from_basis(&self, psi: &[f64], mean: &mut [f64]) {
+        let k = psi.len();
+        for (j, mu) in mean.iter_mut().enumerate() {
+            let row = &self.theta[j * k..(j + 1) * k];
+            *mu = row.iter().zip(psi).map(|(t, p)| t * p).sum();
         }
     }
 
     /// `r = Σ⁻¹ (a − μ)` into `r[..m]`, using `tmp[..m]` for `a − μ`.
     #[inline]
     fn whitened_residual(&self, state: &[f64], action: &[f64], r: &mut [f64], tmp: &mut [f64]) {
-        let m = self.mean.action_dim();
         self.mean_action(state, tmp);
+        self.whiten(action, r, tmp);
+    }
+
+    /// Given `tmp[..m] = μ`, turns it into `a − μ` and writes `r = Σ⁻¹ (a − μ)`.
+    #[inline]
+    fn whiten(&self, action: &[f64], r: &mut [f64], tmp: &mut [f64]) {
+        let m = self.mean.action_dim();
         for j in 0..m {
             tmp[j] = action[j] - tmp[j];
         }
@@ -292,6 +369,20 @@ impl DifferentiablePolicy for GaussianPolicy {
     fn score(&self, state: &[f64], action: &[f64], out: &mut [f64]) {
         let mut r = [0.0f64; MAX_ACTION_DIM];
         let mut diff = [0.0f64; MAX_ACTION_DIM];
+        if let MeanModel::Features { basis, action_dim } = &self.mean {
+            // ψ(s) goes into the first block of `out` (d = m·k ≥ k) and is spread over the
+            // blocks from the last one down, so block 0 is overwritten last, in place.
+            let (k, m) = (basis.dim(), *action_dim);
+            basis.evaluate(state, &mut out[..k]);
+            self.mean_from_basis(&out[..k], &mut diff[..m]);
+            self.whiten(action, &mut r, &mut diff);
+            for j in (0..m).rev() {
+                for l in 0..k {
+                    out[j * k + l] = r[j] * out[l];
+                }
+            }
+            return;
+        }
         self.whitened_residual(state, action, &mut r, &mut diff);
         match self.mean {
             MeanModel::Diagonal { dim } => {
@@ -309,6 +400,7 @@ impl DifferentiablePolicy for GaussianPolicy {
                     }
                 }
             }
+            MeanModel::Features { .. } => unreachable!("handled above"),
         }
     }
 }
@@ -398,6 +490,127 @@ mod tests {
             let p = GaussianPolicy::new(MeanModel::Linear { state_dim: n, action_dim: m }, theta, cov).unwrap();
             check_score(&p, s, a);
         }
+    }
+
+    /// One of the three bases of settings §7.4, generalized to `n`-D states.
+    fn basis_for(kind: usize, n: usize, values: &[f64]) -> StateBasisKind {
+        match kind {
+            0 => crate::LinearBasis::new(n).unwrap().into(),
+            1 => crate::PolynomialBasis::new(n, 3).unwrap().into(),
+            _ => crate::GaussianRbfBasis::new(n, values[..3 * n].to_vec(), 0.7)
+                .unwrap()
+                .into(),
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 96, rng_seed: proptest::test_runner::RngSeed::Fixed(12), ..ProptestConfig::default() })]
+
+        #[test]
+        fn features_score_matches_finite_differences(
+            kind in 0usize..3,
+            n in 1usize..3,
+            m in 1usize..4,
+            values in proptest::collection::vec(-2.0f64..2.0, 64),
+        ) {
+            let basis = basis_for(kind, n, &values[40..]);
+            let k = basis.dim();
+            let theta = values[..m * k].to_vec();
+            let s = &values[30..30 + n];
+            let a = &values[33..33 + m];
+            let cov = spd(m, &values[50..50 + m * m]);
+            let p = GaussianPolicy::new(MeanModel::Features { basis, action_dim: m }, theta, cov).unwrap();
+            check_score(&p, s, a);
+        }
+
+        #[test]
+        fn scaling_the_fixed_variance_scales_the_score(
+            kind in 0usize..3,
+            values in proptest::collection::vec(-2.0f64..2.0, 16),
+            variance in 0.1f64..10.0,
+            factor in 0.1f64..10.0,
+        ) {
+            let basis = basis_for(kind, 1, &values[8..]);
+            let theta = values[..basis.dim()].to_vec();
+            let model = MeanModel::features(basis);
+            let p1 = GaussianPolicy::new(model.clone(), theta.clone(), vec![variance]).unwrap();
+            let p2 = GaussianPolicy::new(model, theta, vec![variance * factor]).unwrap();
+            let (mut g1, mut g2) = (vec![0.0; p1.n_params()], vec![0.0; p1.n_params()]);
+            p1.score(&values[12..13], &values[13..14], &mut g1);
+            p2.score(&values[12..13], &values[13..14], &mut g2);
+            for (x, y) in g1.iter().zip(&g2) {
+                prop_assert!((x - factor * y).abs() <= 1e-12 * x.abs().max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn linear_features_agree_with_the_linear_model() {
+        let theta = vec![0.5, -1.0, 2.0, 0.25, 1.5, -0.75];
+        let cov = vec![1.0, 0.3, 0.3, 0.5];
+        let linear = GaussianPolicy::new(
+            MeanModel::Linear {
+                state_dim: 3,
+                action_dim: 2,
+            },
+            theta.clone(),
+            cov.clone(),
+        )
+        .unwrap();
+        let features = GaussianPolicy::new(
+            MeanModel::Features {
+                basis: crate::LinearBasis::new(3).unwrap().into(),
+                action_dim: 2,
+            },
+            theta,
+            cov,
+        )
+        .unwrap();
+        let (s, a) = ([0.3, -1.2, 2.0], [0.1, -0.4]);
+        assert!((linear.log_density(&s, &a) - features.log_density(&s, &a)).abs() < 1e-13);
+        let (mut g1, mut g2) = ([0.0; 6], [0.0; 6]);
+        linear.score(&s, &a, &mut g1);
+        features.score(&s, &a, &mut g2);
+        for (x, y) in g1.iter().zip(&g2) {
+            assert!((x - y).abs() < 1e-13);
+        }
+        assert_eq!(linear.gain_matrix(), features.gain_matrix());
+        let (mut x1, mut x2) = ([0.0; 2], [0.0; 2]);
+        linear.sample_action(&s, &mut stream(5, 0), &mut x1);
+        features.sample_action(&s, &mut stream(5, 0), &mut x2);
+        for (x, y) in x1.iter().zip(&x2) {
+            assert!((x - y).abs() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn rbf_mean_matches_the_paper_formula() {
+        let theta = vec![1.0, -2.0, 0.5, 3.0, -1.0];
+        let p = GaussianPolicy::isotropic(
+            MeanModel::features(crate::GaussianRbfBasis::paper_rbf_1d()),
+            theta.clone(),
+            2f64.sqrt(),
+        )
+        .unwrap();
+        let s: f64 = 0.7;
+        let centres: [f64; 5] = [-4.16, -2.08, 0.0, 2.08, 4.16];
+        let mu: f64 = (0..5)
+            .map(|j| theta[j] * (-(s - centres[j]) * (s - centres[j]) / 0.512).exp())
+            .sum();
+        let mut out = [0.0];
+        p.mean_action(&[s], &mut out);
+        assert!((out[0] - mu).abs() < 1e-13);
+        let a = 1.3;
+        let expected =
+            -0.5 * (a - mu) * (a - mu) / 2.0 - 0.5 * (2.0 * std::f64::consts::PI * 2.0).ln();
+        assert!((p.log_density(&[s], &[a]) - expected).abs() < 1e-13);
+    }
+
+    #[test]
+    fn gaussian_policies_are_send_and_sync() {
+        fn assert_send_sync<T: Send + Sync>() {}
+        assert_send_sync::<GaussianPolicy>();
+        assert_send_sync::<MeanModel>();
     }
 
     #[test]

@@ -8,9 +8,14 @@
 //! What never belongs here: environments, rollouts of a particular environment, gradient
 //! estimation over episodes, file I/O or printing.
 
+mod basis;
 mod error;
 mod gaussian;
 
+pub use basis::{
+    ActionBlockBasis, GaussianRbfBasis, LinearBasis, MAX_DEFAULT_RANGE_DIM, PolynomialBasis,
+    SharedBasis, StateBasis, StateBasisKind,
+};
 pub use error::PolicyError;
 pub use gaussian::{GaussianPolicy, MAX_ACTION_DIM, MeanModel};
 pub use girl_mdp::ActionSampler;
