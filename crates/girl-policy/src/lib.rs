@@ -11,6 +11,7 @@
 mod basis;
 mod error;
 mod gaussian;
+mod gaussian_mle;
 
 pub use basis::{
     ActionBlockBasis, GaussianRbfBasis, LinearBasis, MAX_DEFAULT_RANGE_DIM, PolynomialBasis,
@@ -18,6 +19,7 @@ pub use basis::{
 };
 pub use error::PolicyError;
 pub use gaussian::{GaussianPolicy, MAX_ACTION_DIM, MeanModel};
+pub use gaussian_mle::{CovarianceFit, GaussianFit, GaussianMle};
 pub use girl_mdp::ActionSampler;
 
 /// Result alias for this crate.
