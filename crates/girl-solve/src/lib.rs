@@ -1,1 +1,45 @@
-//! girl-solve (under construction).
+//! IRL solvers for gradient inverse reinforcement learning (Pirotta & Restelli, AAAI 2016):
+//! PGIRL, GIRL and the Theorem 2 error bound.
+//!
+//! What belongs here: everything that turns a policy-gradient Jacobian `D = D_θJ ∈ R^{d×q}`
+//! (or, for GIRL with a general reward, a dataset, a policy, a reward model and an estimator)
+//! into reward weights with diagnostics:
+//! - feature pre-processing of settings §4 step 2 ([`preprocess_jacobian`],
+//!   [`preprocess_dataset`]);
+//! - [`Pgirl`], settings §4 (Gram plane or min-norm direction, sparsest member or
+//!   max-expert-value selection, the sign rule);
+//! - [`Girl`], linear GIRL on a cached `D`, settings §5 (exact active-set QP for `x = 2`,
+//!   simplex-method LP for `x ∈ {1, ∞}`);
+//! - the Theorem 2 error bound, settings §6 ([`theorem2_bound`], [`data_driven_epsilon`]).
+//!
+//! Invariants: this crate performs no I/O, prints nothing and draws no random numbers except
+//! the fixed-seed `ChaCha8Rng` stream of the sparsest-member local search (seed `0x5A4D1F`,
+//! settings §4 step 5). Every tolerance of the spec is a named parameter with the spec's value
+//! as its default. Weights are always returned on the simplex `Δ^{q−1}` in the caller's
+//! feature numbering, dropped features at 0.
+
+mod error;
+mod girl;
+mod linalg;
+mod lp;
+mod pgirl;
+mod preprocess;
+mod qp;
+pub mod simplex;
+mod sparsest;
+
+pub use error::SolveError;
+pub use girl::{Girl, GirlDiagnostics, GirlNorm, GirlResult, GirlTermination};
+pub use linalg::RANK_EPS;
+pub use pgirl::{
+    Branch, NullSpaceSelection, Pgirl, PgirlDiagnostics, PgirlResult, PlaneVariant,
+    expert_feature_expectations,
+};
+pub use preprocess::{
+    DropReason, DroppedFeature, FeatureSelection, PreprocessOptions, preprocess_dataset,
+    preprocess_jacobian,
+};
+pub use sparsest::{SPARSEST_SEED, SearchMode, SparsestOptions};
+
+/// Result alias for this crate.
+pub type Result<T, E = SolveError> = std::result::Result<T, E>;

@@ -1,0 +1,388 @@
+//! Feature pre-processing, settings §4 step 2 (shared by PGIRL and linear GIRL).
+//!
+//! The paper ("Handling Degeneracy") eliminates linearly dependent features, features never
+//! active under the policy and constant features. It acts on **features**, never on `rank(D)`
+//! (§4 step 2c, a Decision: the original code pruned whenever `rank(D) < q`, which at an exactly
+//! optimal expert threw away a valid column). A remaining rank deficiency is handled by the null
+//! space construction of §4 steps 4–5.
+
+use faer::MatRef;
+use girl_mdp::Dataset;
+
+use crate::linalg::{check_finite, norm2};
+use crate::{Result, SolveError};
+
+/// Why a reward feature was removed before solving. Dropped features get weight 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum DropReason {
+    /// §4 step 2a: the per-step feature column is identically 0 in the data.
+    ZeroInData,
+    /// §4 step 2a: the feature is constant over all steps (max |φ_r − φ_r(first step)| ≤
+    /// `constant_tol`·max(1, max |φ_r|)), and all episodes have the same length and none is
+    /// terminal (otherwise a constant feature rewards episode length and is kept).
+    ConstantInData {
+        /// The constant value (first step).
+        value: f64,
+    },
+    /// §4 step 2a: in the column-pivoted QR of the per-step feature matrix (unit-norm columns),
+    /// the column's residual norm when chosen was ≤ `dependence_tol`: it is a linear combination
+    /// of the features chosen before it.
+    LinearlyDependentInData {
+        /// Residual norm of the unit-norm column after projecting out the earlier pivots.
+        residual: f64,
+    },
+    /// §4 step 2b: `‖D_r‖₂ ≤ zero_gradient_tol · max_s ‖D_s‖₂`.
+    ZeroGradient {
+        /// `‖D_r‖₂ / max_s ‖D_s‖₂` (0 when every column is 0).
+        relative_norm: f64,
+    },
+    /// §4 step 2b: the column is parallel to an earlier kept column, `cos ≥ 1 − parallel_tol`;
+    /// the lowest index is kept.
+    ParallelGradient {
+        /// Index (in the original numbering) of the kept column it duplicates.
+        kept: usize,
+        /// The cosine between the two columns.
+        cosine: f64,
+    },
+}
+
+/// One removed feature: its index in the original numbering `0..q` and the rule that removed it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DroppedFeature {
+    /// 0-based feature index in the caller's numbering.
+    pub index: usize,
+    /// The rule of settings §4 step 2 that removed it.
+    pub reason: DropReason,
+}
+
+/// Tolerances of settings §4 step 2. Every field is a named parameter with the spec's value as
+/// its default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreprocessOptions {
+    /// §4 step 2b: drop column r if `‖D_r‖₂ ≤ zero_gradient_tol·max_s ‖D_s‖₂`. Default `1e-12`.
+    pub zero_gradient_tol: f64,
+    /// §4 step 2b: columns with `cos ≥ 1 − parallel_tol` are parallel. Default `1e-12`.
+    ///
+    /// Only same-direction columns count (`cos ≥ 1 − tol`, not `|cos|`). settings.md writes
+    /// `|cos|`, but two **anti**-parallel columns are exactly the 2-D optimal-expert case of
+    /// §9 (`D ω_E = 0` with both weights positive): dropping one of them is the rank-pruning
+    /// pitfall that the Decision of §4 step 2c forbids. A positively parallel pair cannot
+    /// cancel, so one of the two carries no information and dropping it loses nothing.
+    pub parallel_tol: f64,
+    /// §4 step 2a: relative tolerance of the constant-feature test. Default `1e-12`.
+    pub constant_tol: f64,
+    /// §4 step 2a: residual-norm threshold of the column-pivoted QR. Default `1e-10`.
+    pub dependence_tol: f64,
+    /// Pivot ties in the QR: residual norms within this relative distance of the largest count
+    /// as equal, and the lowest index wins (§4 step 2a "ties → lowest index"). Default `1e-12`.
+    pub pivot_tie_tol: f64,
+}
+
+impl Default for PreprocessOptions {
+    fn default() -> Self {
+        Self {
+            zero_gradient_tol: 1e-12,
+            parallel_tol: 1e-12,
+            constant_tol: 1e-12,
+            dependence_tol: 1e-10,
+            pivot_tie_tol: 1e-12,
+        }
+    }
+}
+
+impl PreprocessOptions {
+    pub(crate) fn check(&self) -> Result<()> {
+        for (name, v) in [
+            ("zero_gradient_tol", self.zero_gradient_tol),
+            ("parallel_tol", self.parallel_tol),
+            ("constant_tol", self.constant_tol),
+            ("dependence_tol", self.dependence_tol),
+            ("pivot_tie_tol", self.pivot_tie_tol),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SolveError::InvalidParameter {
+                    name,
+                    reason: format!("must be finite and >= 0, got {v}"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The outcome of pre-processing: which features are kept (increasing original indices) and
+/// which were dropped, with the reason.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureSelection {
+    /// Kept feature indices, increasing.
+    pub kept: Vec<usize>,
+    /// Dropped features, increasing index.
+    pub dropped: Vec<DroppedFeature>,
+}
+
+impl FeatureSelection {
+    fn from_drops(q: usize, mut dropped: Vec<DroppedFeature>) -> Result<Self> {
+        dropped.sort_by_key(|d| d.index);
+        let mut is_dropped = vec![false; q];
+        for d in &dropped {
+            is_dropped[d.index] = true;
+        }
+        let kept: Vec<usize> = (0..q).filter(|&r| !is_dropped[r]).collect();
+        if kept.is_empty() {
+            return Err(SolveError::AllFeaturesDropped);
+        }
+        Ok(Self { kept, dropped })
+    }
+}
+
+/// Settings §4 step 2b, for Jacobian-only calls: drop column r if
+/// `‖D_r‖₂ ≤ zero_gradient_tol·max_s ‖D_s‖₂`; among parallel columns (`cos ≥ 1 − parallel_tol`,
+/// see [`PreprocessOptions::parallel_tol`] for why anti-parallel columns are kept) keep the
+/// lowest index. Never prunes on `rank(D)` (§4 step 2c).
+///
+/// Errors: empty or non-finite `D`; [`SolveError::AllFeaturesDropped`] when every column is 0.
+pub fn preprocess_jacobian(
+    d: MatRef<'_, f64>,
+    options: &PreprocessOptions,
+) -> Result<FeatureSelection> {
+    options.check()?;
+    check_jacobian(d)?;
+    let q = d.ncols();
+    let cols: Vec<Vec<f64>> = (0..q)
+        .map(|j| (0..d.nrows()).map(|i| d[(i, j)]).collect())
+        .collect();
+    let norms: Vec<f64> = cols.iter().map(|c| norm2(c)).collect();
+    let max_norm = norms.iter().fold(0.0f64, |m, &n| m.max(n));
+    let mut dropped = Vec::new();
+    let mut kept: Vec<usize> = Vec::new();
+    for r in 0..q {
+        if norms[r] <= options.zero_gradient_tol * max_norm {
+            dropped.push(DroppedFeature {
+                index: r,
+                reason: DropReason::ZeroGradient {
+                    relative_norm: if max_norm > 0.0 {
+                        norms[r] / max_norm
+                    } else {
+                        0.0
+                    },
+                },
+            });
+            continue;
+        }
+        let parallel = kept.iter().find_map(|&s| {
+            let dot: f64 = cols[r].iter().zip(&cols[s]).map(|(a, b)| a * b).sum();
+            let cosine = dot / (norms[r] * norms[s]);
+            (cosine >= 1.0 - options.parallel_tol).then_some((s, cosine))
+        });
+        match parallel {
+            Some((s, cosine)) => dropped.push(DroppedFeature {
+                index: r,
+                reason: DropReason::ParallelGradient { kept: s, cosine },
+            }),
+            None => kept.push(r),
+        }
+    }
+    FeatureSelection::from_drops(q, dropped)
+}
+
+/// Settings §4 step 2a, on the per-step reward features of a dataset (`total_steps × q`,
+/// step-major), in this order:
+/// 1. drop feature r if its column is identically 0 (every entry exactly 0);
+/// 2. if all episodes have the same length and none is terminal, drop r if it is constant:
+///    `max_t |φ_r(t) − φ_r(0)| ≤ constant_tol·max(1, max_t |φ_r(t)|)`;
+/// 3. column-pivoted QR of the remaining columns scaled to unit norm (modified Gram–Schmidt with
+///    one re-orthogonalization pass): at each step the column with the largest residual norm is
+///    chosen (near-ties within `pivot_tie_tol` → lowest index); once that residual is
+///    ≤ `dependence_tol`, it and every remaining column depend on the earlier pivots and are
+///    dropped.
+///
+/// The Jacobian is not looked at (use [`preprocess_jacobian`] for that).
+pub fn preprocess_dataset(
+    dataset: &Dataset,
+    options: &PreprocessOptions,
+) -> Result<FeatureSelection> {
+    options.check()?;
+    let q = dataset.feature_dim();
+    let n = dataset.total_steps();
+    let feats = dataset.features();
+    let column = |r: usize| -> Vec<f64> { (0..n).map(|t| feats[t * q + r]).collect() };
+    let lengths: Vec<usize> = dataset.offsets().windows(2).map(|w| w[1] - w[0]).collect();
+    let constant_test =
+        lengths.iter().all(|&l| l == lengths[0]) && dataset.terminal().iter().all(|&t| !t);
+
+    let mut dropped = Vec::new();
+    let mut candidates: Vec<(usize, Vec<f64>)> = Vec::new();
+    for r in 0..q {
+        let c = column(r);
+        let max_abs = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if max_abs == 0.0 {
+            dropped.push(DroppedFeature {
+                index: r,
+                reason: DropReason::ZeroInData,
+            });
+            continue;
+        }
+        if constant_test {
+            let first = c[0];
+            let spread = c.iter().fold(0.0f64, |m, v| m.max((v - first).abs()));
+            if spread <= options.constant_tol * max_abs.max(1.0) {
+                dropped.push(DroppedFeature {
+                    index: r,
+                    reason: DropReason::ConstantInData { value: first },
+                });
+                continue;
+            }
+        }
+        let nrm = norm2(&c);
+        candidates.push((r, c.into_iter().map(|v| v / nrm).collect()));
+    }
+
+    // Column-pivoted modified Gram–Schmidt with re-orthogonalization.
+    let mut remaining: Vec<(usize, Vec<f64>)> = candidates;
+    while !remaining.is_empty() {
+        let residuals: Vec<f64> = remaining.iter().map(|(_, c)| norm2(c)).collect();
+        let max_res = residuals.iter().fold(0.0f64, |m, &v| m.max(v));
+        if max_res <= options.dependence_tol {
+            for ((index, _), residual) in remaining.iter().zip(&residuals) {
+                dropped.push(DroppedFeature {
+                    index: *index,
+                    reason: DropReason::LinearlyDependentInData {
+                        residual: *residual,
+                    },
+                });
+            }
+            break;
+        }
+        // remaining is kept in increasing index order: the first near-maximal one wins.
+        let pick = residuals
+            .iter()
+            .position(|&v| v >= max_res * (1.0 - options.pivot_tie_tol))
+            .unwrap_or(0);
+        let (_, mut pivot) = remaining.remove(pick);
+        let nrm = norm2(&pivot);
+        pivot.iter_mut().for_each(|v| *v /= nrm);
+        for (_, c) in remaining.iter_mut() {
+            // Two passes ("twice is enough") against the new pivot; earlier pivots were
+            // already projected out of c the same way.
+            for _ in 0..2 {
+                let dot: f64 = c.iter().zip(&pivot).map(|(a, b)| a * b).sum();
+                c.iter_mut().zip(&pivot).for_each(|(a, b)| *a -= dot * b);
+            }
+        }
+    }
+    FeatureSelection::from_drops(q, dropped)
+}
+
+pub(crate) fn check_jacobian(d: MatRef<'_, f64>) -> Result<()> {
+    if d.nrows() == 0 || d.ncols() == 0 {
+        return Err(SolveError::EmptyJacobian {
+            rows: d.nrows(),
+            cols: d.ncols(),
+        });
+    }
+    check_finite(d, "the Jacobian")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::Mat;
+
+    fn ds(features: Vec<f64>, q: usize, offsets: Vec<usize>, terminal: Vec<bool>) -> Dataset {
+        let n = *offsets.last().unwrap();
+        Dataset::new(
+            1,
+            1,
+            q,
+            vec![0.0; n],
+            vec![0.0; n],
+            features,
+            offsets,
+            terminal,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn jacobian_rules_zero_and_parallel_but_not_anti_parallel() {
+        // col 0; col 1 = 2·col 0 (parallel → dropped); col 2 = −col 0 (anti-parallel → kept);
+        // col 3 tiny (zero); col 4 independent.
+        let base = [1.0, -2.0, 0.5];
+        let other = [0.3, 0.1, -0.7];
+        let d = Mat::from_fn(3, 5, |i, j| match j {
+            0 => base[i],
+            1 => 2.0 * base[i],
+            2 => -base[i],
+            3 => 1e-14 * other[i],
+            _ => other[i],
+        });
+        let sel = preprocess_jacobian(d.as_ref(), &PreprocessOptions::default()).unwrap();
+        assert_eq!(sel.kept, vec![0, 2, 4]);
+        assert_eq!(sel.dropped.len(), 2);
+        assert!(matches!(
+            sel.dropped[0],
+            DroppedFeature {
+                index: 1,
+                reason: DropReason::ParallelGradient { kept: 0, .. }
+            }
+        ));
+        assert!(matches!(
+            sel.dropped[1],
+            DroppedFeature {
+                index: 3,
+                reason: DropReason::ZeroGradient { .. }
+            }
+        ));
+    }
+
+    #[test]
+    fn all_zero_jacobian_is_an_error() {
+        let d = Mat::<f64>::zeros(2, 3);
+        assert_eq!(
+            preprocess_jacobian(d.as_ref(), &PreprocessOptions::default()),
+            Err(SolveError::AllFeaturesDropped)
+        );
+    }
+
+    #[test]
+    fn data_rules_zero_constant_dependent() {
+        // q = 5 over 2 episodes of 3 steps: f0 varies, f1 = 0, f2 = constant 2, f3 = 3·f0 − f4,
+        // f4 varies independently.
+        let f0 = [1.0, 2.0, 0.5, -1.0, 0.0, 3.0];
+        let f4 = [0.2, -0.1, 0.7, 0.4, 1.0, -2.0];
+        let mut feats = Vec::new();
+        for t in 0..6 {
+            feats.extend_from_slice(&[f0[t], 0.0, 2.0, 3.0 * f0[t] - f4[t], f4[t]]);
+        }
+        let d = ds(feats.clone(), 5, vec![0, 3, 6], vec![false, false]);
+        let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
+        assert_eq!(sel.kept.len(), 2);
+        let reasons: Vec<_> = sel.dropped.iter().map(|x| (x.index, x.reason)).collect();
+        assert_eq!(reasons[0], (1, DropReason::ZeroInData));
+        assert_eq!(reasons[1], (2, DropReason::ConstantInData { value: 2.0 }));
+        assert_eq!(sel.dropped.len(), 3);
+        assert!(matches!(
+            sel.dropped[2].reason,
+            DropReason::LinearlyDependentInData { residual } if residual <= 1e-10
+        ));
+        // Terminal episodes: the constant feature rewards length and is kept.
+        let d = ds(feats, 5, vec![0, 3, 6], vec![true, false]);
+        let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
+        assert!(sel.kept.contains(&2));
+    }
+
+    #[test]
+    fn duplicated_data_feature_keeps_the_lowest_index() {
+        let f = [1.0, 2.0, 0.5, -1.0];
+        let g = [0.0, 1.0, 1.0, 0.3];
+        let mut feats = Vec::new();
+        for t in 0..4 {
+            feats.extend_from_slice(&[g[t], f[t], f[t]]);
+        }
+        let d = ds(feats, 3, vec![0, 2, 4], vec![false, false]);
+        let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
+        assert_eq!(sel.kept, vec![0, 1]);
+        assert_eq!(sel.dropped[0].index, 2);
+    }
+}
