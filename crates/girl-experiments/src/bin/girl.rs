@@ -1,0 +1,463 @@
+//! `girl`: gradient inverse reinforcement learning on your own demonstrations.
+//!
+//! Run `girl --help`; the file formats are in `docs/formats.md`.
+
+use std::fs::File;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Args, Parser, Subcommand};
+use faer::Mat;
+use girl_envs::{Horizon, InitialState, Lqr};
+use girl_experiments::policy_file::PolicySpec;
+use girl_gradient::Estimator;
+use girl_mdp::Dataset;
+use girl_mdp::formats::{
+    read_demonstrations_csv, read_demonstrations_npz, write_demonstrations_csv,
+};
+use girl_policy::{GaussianPolicy, MeanModel};
+use serde_json::{Value, json};
+
+/// Gradient inverse reinforcement learning (Pirotta & Restelli, AAAI 2016).
+#[derive(Parser, Debug)]
+#[command(name = "girl", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Simulate expert demonstrations.
+    #[command(subcommand)]
+    Simulate(SimulateCommand),
+    /// Exact quantities of the multi-objective LQR.
+    #[command(subcommand)]
+    Lqr(LqrCommand),
+    /// Estimate the per-feature policy-gradient Jacobian D from demonstrations.
+    Jacobian(JacobianArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum SimulateCommand {
+    /// Demonstrations of the LQR expert optimal for --weights (writes demos.csv, policy.json,
+    /// meta.json into --out).
+    Lqr(SimulateLqrArgs),
+}
+
+#[derive(Args, Debug)]
+struct LqrSettings {
+    /// State (= action = objective) dimension.
+    #[arg(long)]
+    dim: usize,
+    /// Discount factor γ.
+    #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
+    gamma: f64,
+    /// Every component of the initial state is fixed at this value.
+    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
+    s0: f64,
+    /// Standard deviation of the Gaussian policy (covariance std² I).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    std: f64,
+}
+
+#[derive(Args, Debug)]
+struct SimulateLqrArgs {
+    #[command(flatten)]
+    lqr: LqrSettings,
+    /// Expert weights on the simplex, comma-separated (one per objective).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    weights: Vec<f64>,
+    /// Number of episodes.
+    #[arg(long)]
+    episodes: usize,
+    /// Seed of the simulation.
+    #[arg(long)]
+    seed: u64,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Steps per episode.
+    #[arg(long, default_value_t = 50)]
+    horizon: usize,
+    /// Draw each initial-state component from U[-H, H] per episode instead of --s0.
+    #[arg(long, value_name = "H", allow_hyphen_values = true)]
+    s0_uniform: Option<f64>,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Subcommand, Debug)]
+enum LqrCommand {
+    /// Exact values J_1..J_q and Jacobian dJ/dθ of a diagonal Gaussian policy.
+    Exact(LqrExactArgs),
+    /// The expert's gains: the discounted-Riccati optimal diagonal gain for --weights.
+    Expert(LqrExpertArgs),
+}
+
+#[derive(Args, Debug)]
+struct LqrExactArgs {
+    #[command(flatten)]
+    lqr: LqrSettings,
+    /// Diagonal gains k_1..k_n (a_j = k_j s_j), comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    gains: Vec<f64>,
+    /// Horizon: a number of steps or `inf`.
+    #[arg(long, default_value = "50")]
+    horizon: String,
+    /// Print JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct LqrExpertArgs {
+    /// State (= action = objective) dimension.
+    #[arg(long)]
+    dim: usize,
+    /// Weights on the simplex, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    weights: Vec<f64>,
+    /// Discount factor γ.
+    #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
+    gamma: f64,
+    /// Print JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct JacobianArgs {
+    /// Demonstrations (.csv or .npz).
+    #[arg(long)]
+    demos: PathBuf,
+    /// Policy file (JSON).
+    #[arg(long)]
+    policy: PathBuf,
+    /// Estimator: r, rb, g, gb or enac.
+    #[arg(long)]
+    estimator: String,
+    /// Discount factor γ in (0, 1].
+    #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
+    gamma: f64,
+    /// Print JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+type CliResult<T> = Result<T, String>;
+
+fn check_gamma(gamma: f64) -> CliResult<()> {
+    if gamma > 0.0 && gamma <= 1.0 {
+        Ok(())
+    } else {
+        Err(format!("--gamma must be in (0, 1], got {gamma}"))
+    }
+}
+
+fn check_simplex(weights: &[f64], dim: usize) -> CliResult<()> {
+    if weights.len() != dim {
+        return Err(format!(
+            "--weights has {} entries but --dim is {dim}",
+            weights.len()
+        ));
+    }
+    if let Some(w) = weights.iter().find(|w| !w.is_finite() || **w < 0.0) {
+        return Err(format!(
+            "--weights must be on the simplex (non-negative, summing to 1); found {w}"
+        ));
+    }
+    let sum: f64 = weights.iter().sum();
+    if (sum - 1.0).abs() > 1e-9 {
+        return Err(format!(
+            "--weights must be on the simplex (summing to 1); they sum to {sum}"
+        ));
+    }
+    Ok(())
+}
+
+fn build_lqr(s: &LqrSettings, horizon: usize, initial: InitialState) -> CliResult<Lqr> {
+    check_gamma(s.gamma)?;
+    if s.dim == 0 {
+        return Err("--dim must be at least 1".into());
+    }
+    Lqr::builder(s.dim)
+        .gamma(s.gamma)
+        .horizon(horizon)
+        .initial_state(initial)
+        .build()
+        .map_err(|e| e.to_string())
+}
+
+fn matrix_rows(m: &Mat<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+fn format_row(values: &[f64]) -> String {
+    values
+        .iter()
+        .map(|v| format!("{v:>14.6e}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn write_out(path: &Path, contents: &str) -> CliResult<()> {
+    std::fs::write(path, contents).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn simulate_lqr(a: &SimulateLqrArgs) -> CliResult<()> {
+    check_simplex(&a.weights, a.lqr.dim)?;
+    if a.episodes == 0 {
+        return Err("--episodes must be at least 1".into());
+    }
+    let initial = match a.s0_uniform {
+        Some(h) if h > 0.0 && h.is_finite() => InitialState::Uniform { half_width: h },
+        Some(h) => return Err(format!("--s0-uniform must be positive, got {h}")),
+        None => InitialState::Fixed(vec![a.lqr.s0; a.lqr.dim]),
+    };
+    let lqr = build_lqr(&a.lqr, a.horizon, initial)?;
+    let expert = lqr
+        .expert_policy(&a.weights, a.lqr.std)
+        .map_err(|e| e.to_string())?;
+    let start = Instant::now();
+    let data = lqr
+        .simulate(&expert, a.episodes, a.seed)
+        .map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let demos = a.out.join("demos.csv");
+    let file = File::create(&demos).map_err(|e| format!("{}: {e}", demos.display()))?;
+    write_demonstrations_csv(&data, std::io::BufWriter::new(file))
+        .map_err(|e| format!("{}: {e}", demos.display()))?;
+    let spec = PolicySpec::from_gaussian(&expert, None).ok_or("unexpected policy model")?;
+    let policy_json = serde_json::to_string_pretty(&spec).map_err(|e| e.to_string())?;
+    write_out(&a.out.join("policy.json"), &policy_json)?;
+    let meta = json!({
+        "environment": "lqr",
+        "dim": a.lqr.dim,
+        "weights": a.weights,
+        "episodes": a.episodes,
+        "horizon": a.horizon,
+        "gamma": a.lqr.gamma,
+        "s0": if a.s0_uniform.is_some() { Value::Null } else { json!(a.lqr.s0) },
+        "s0_uniform": a.s0_uniform,
+        "std": a.lqr.std,
+        "seed": a.seed,
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    let meta_text = serde_json::to_string_pretty(&meta).map_err(|e| e.to_string())?;
+    write_out(&a.out.join("meta.json"), &meta_text)?;
+    if a.json {
+        println!(
+            "{}",
+            json!({"out": a.out, "episodes": a.episodes, "steps": data.total_steps(),
+                   "gains": girl_policy::DifferentiablePolicy::params(&expert),
+                   "elapsed_s": start.elapsed().as_secs_f64()})
+        );
+    } else {
+        println!(
+            "wrote {} episodes ({} steps) to {}/{{demos.csv, policy.json, meta.json}}",
+            a.episodes,
+            data.total_steps(),
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+fn parse_horizon(text: &str) -> CliResult<Horizon> {
+    match text {
+        "inf" | "infinite" => Ok(Horizon::Infinite),
+        t => t
+            .parse::<usize>()
+            .ok()
+            .filter(|&h| h > 0)
+            .map(Horizon::Finite)
+            .ok_or_else(|| {
+                format!("--horizon must be a positive number of steps or 'inf', got '{t}'")
+            }),
+    }
+}
+
+fn lqr_exact(a: &LqrExactArgs) -> CliResult<()> {
+    let horizon = parse_horizon(&a.horizon)?;
+    if a.gains.len() != a.lqr.dim {
+        return Err(format!(
+            "--gains has {} entries but --dim is {}",
+            a.gains.len(),
+            a.lqr.dim
+        ));
+    }
+    let steps = match horizon {
+        Horizon::Finite(t) => t,
+        Horizon::Infinite => 50,
+    };
+    let lqr = build_lqr(
+        &a.lqr,
+        steps,
+        InitialState::Fixed(vec![a.lqr.s0; a.lqr.dim]),
+    )?;
+    let policy = GaussianPolicy::isotropic(
+        MeanModel::Diagonal { dim: a.lqr.dim },
+        a.gains.clone(),
+        a.lqr.std,
+    )
+    .map_err(|e| e.to_string())?;
+    let values = lqr
+        .exact_values(&policy, horizon)
+        .map_err(|e| e.to_string())?;
+    let jac = lqr
+        .exact_jacobian(&policy, horizon)
+        .map_err(|e| e.to_string())?;
+    if a.json {
+        println!(
+            "{}",
+            json!({"values": values, "jacobian": matrix_rows(&jac)})
+        );
+    } else {
+        println!("values J_1..J_q:\n{}", format_row(&values));
+        println!("jacobian (rows = parameters k_j, columns = objectives):");
+        for row in matrix_rows(&jac) {
+            println!("{}", format_row(&row));
+        }
+    }
+    Ok(())
+}
+
+fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
+    check_simplex(&a.weights, a.dim)?;
+    let settings = LqrSettings {
+        dim: a.dim,
+        gamma: a.gamma,
+        s0: -10.0,
+        std: 1.0,
+    };
+    if a.gamma >= 1.0 {
+        return Err("--gamma must be below 1 for the (infinite-horizon) Riccati expert".into());
+    }
+    let lqr = build_lqr(&settings, 50, InitialState::Fixed(vec![-10.0; a.dim]))?;
+    let k = lqr.optimal_gain(&a.weights).map_err(|e| e.to_string())?;
+    let gains: Vec<f64> = (0..a.dim).map(|j| k[(j, j)]).collect();
+    if a.json {
+        println!("{}", json!({ "gains": gains }));
+    } else {
+        println!("gains k_1..k_n:\n{}", format_row(&gains));
+    }
+    Ok(())
+}
+
+/// Reads demonstrations, choosing the format by extension (`.npz`, otherwise CSV).
+fn load_demos(path: &Path) -> CliResult<Dataset> {
+    let name = path.display().to_string();
+    let file = File::open(path).map_err(|e| format!("{name}: {e}"))?;
+    let is_npz = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("npz"));
+    let result = if is_npz {
+        read_demonstrations_npz(BufReader::new(file), &name)
+    } else {
+        read_demonstrations_csv(BufReader::new(file), &name)
+    };
+    result.map_err(|e| e.to_string())
+}
+
+fn load_policy_spec(path: &Path) -> CliResult<PolicySpec> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{name}: {e}"))?;
+    PolicySpec::from_json(&text, &name).map_err(|e| e.to_string())
+}
+
+fn parse_estimator(text: &str) -> CliResult<Estimator> {
+    text.parse::<Estimator>()
+        .map_err(|_| format!("unknown estimator '{text}' (expected one of r, rb, g, gb, enac)"))
+}
+
+fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
+    check_gamma(a.gamma)?;
+    let estimator = parse_estimator(&a.estimator)?;
+    let data = load_demos(&a.demos)?;
+    let spec = load_policy_spec(&a.policy)?;
+    let policy = spec
+        .gaussian(
+            data.state_dim(),
+            data.action_dim(),
+            &a.policy.display().to_string(),
+        )
+        .map_err(|e| e.to_string())?;
+    let est = girl_gradient::estimate(estimator, &data, &policy, a.gamma)
+        .map_err(|e| format!("{}: {e}", a.demos.display()))?;
+    for w in &est.warnings {
+        eprintln!("warning: {w}");
+    }
+    if a.json {
+        println!(
+            "{}",
+            json!({
+                "jacobian": matrix_rows(&est.jacobian),
+                "stderr": est.stderr.as_ref().map(matrix_rows),
+                "n_episodes": est.n_episodes,
+                "estimator": estimator.short_name(),
+            })
+        );
+    } else {
+        println!(
+            "{} episodes, estimator {}; rows = policy parameters, columns = reward features",
+            est.n_episodes,
+            estimator.short_name()
+        );
+        println!("jacobian:");
+        for row in matrix_rows(&est.jacobian) {
+            println!("{}", format_row(&row));
+        }
+        if let Some(se) = &est.stderr {
+            println!("standard errors:");
+            for row in matrix_rows(se) {
+                println!("{}", format_row(&row));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match &cli.command {
+        Command::Simulate(SimulateCommand::Lqr(a)) => simulate_lqr(a),
+        Command::Lqr(LqrCommand::Exact(a)) => lqr_exact(a),
+        Command::Lqr(LqrCommand::Expert(a)) => lqr_expert(a),
+        Command::Jacobian(a) => jacobian_command(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("error: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
