@@ -216,7 +216,7 @@ impl GaussianRbfBasis {
                 "an RBF basis needs a positive state dimension".into(),
             ));
         }
-        if centres.is_empty() || centres.len() % state_dim != 0 {
+        if centres.is_empty() || !centres.len().is_multiple_of(state_dim) {
             return Err(PolicyError::Dimension(format!(
                 "{} centre coordinates is not a positive multiple of the state dimension {state_dim}",
                 centres.len()

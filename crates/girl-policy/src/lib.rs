@@ -1,9 +1,24 @@
-//! Differentiable policies `π_θ(a|s)` and their scores `∇_θ log π_θ(a|s)`.
+//! Differentiable policies `π_θ(a|s)`, their scores `∇_θ log π_θ(a|s)`, and their
+//! maximum-likelihood fit to demonstrations.
 //!
-//! What belongs here: the [`DifferentiablePolicy`] trait, the [`GaussianPolicy`] with a mean
-//! linear in θ over a state basis ([`MeanModel`]) and a fixed covariance, and (later) the Gibbs
-//! policy and maximum-likelihood fitting. Every score is analytic and written into a
-//! caller-provided buffer, so estimators can evaluate it per step without allocating.
+//! What belongs here:
+//! - the [`DifferentiablePolicy`] trait;
+//! - state bases `ψ(s)` ([`StateBasis`]: [`LinearBasis`], [`PolynomialBasis`],
+//!   [`GaussianRbfBasis`] with the paper's grid [`GaussianRbfBasis::paper_rbf_1d`], custom
+//!   bases through [`StateBasisKind::Custom`]) and per-action blocks of them
+//!   ([`ActionBlockBasis`]);
+//! - the [`GaussianPolicy`] with a mean linear in θ ([`MeanModel`]: diagonal or full gain on the
+//!   state, or `θᵀψ(s)` over a basis) and a fixed covariance, and its closed-form MLE
+//!   ([`GaussianMle`]: weighted, generalized least squares with optional ridge, optionally
+//!   fitting Σ);
+//! - the [`GibbsPolicy`] (softmax over linear preferences with a temperature and a reference
+//!   action) and its penalized MLE by Newton's method ([`GibbsMle`]).
+//!
+//! The fits implement the paper's section "Approximated Expert's Policy Parameters"
+//! (`θ̂ = argmax_θ Π_t π_θ(a_t|s_t)`) with the settings of `settings.md` §7.4 (Gaussian, fixed
+//! variance 2; linear, degree-3 polynomial and 5-RBF means) and §8 (mountain-car Gibbs policy,
+//! `λ = 1e-2`). Every score is analytic and written into a caller-provided buffer, so estimators
+//! can evaluate it per step without allocating.
 //!
 //! What never belongs here: environments, rollouts of a particular environment, gradient
 //! estimation over episodes, file I/O or printing.
@@ -12,6 +27,8 @@ mod basis;
 mod error;
 mod gaussian;
 mod gaussian_mle;
+mod gibbs;
+mod gibbs_mle;
 
 pub use basis::{
     ActionBlockBasis, GaussianRbfBasis, LinearBasis, MAX_DEFAULT_RANGE_DIM, PolynomialBasis,
@@ -20,6 +37,8 @@ pub use basis::{
 pub use error::PolicyError;
 pub use gaussian::{GaussianPolicy, MAX_ACTION_DIM, MeanModel};
 pub use gaussian_mle::{CovarianceFit, GaussianFit, GaussianMle};
+pub use gibbs::{GibbsPolicy, MAX_ACTIONS};
+pub use gibbs_mle::{DEFAULT_GIBBS_L2_PENALTY, GibbsFit, GibbsMle};
 pub use girl_mdp::ActionSampler;
 
 /// Result alias for this crate.
