@@ -385,7 +385,7 @@ impl Lqr {
     ///
     /// Errors: as [`exact_values`](Self::exact_values) for the finite horizon, and
     /// [`EnvError::NotPositiveDefinite`] when the normal matrix is singular (e.g. `T = 1` with
-    /// a fixed start and more than one parameter).
+    /// a fixed start and a full gain with `n > 1`: `Σ⁻¹ ⊗ s0 s0ᵀ` has rank `m`).
     pub fn enac_target(&self, policy: &GaussianPolicy) -> Result<Mat<f64>> {
         let normal = self.enac_normal_matrix(policy)?;
         let cross = self.enac_cross_moment(policy)?;

@@ -45,6 +45,10 @@ pub enum InitialState {
 }
 
 /// Which horizon an exact value or Jacobian is computed for (settings.md §2 "Exact values").
+///
+/// The two differ by `O(γ^T)`: at the paper's settings (2-D, `ω = (0.3, 0.7)`, `T = 50`) `J^T`
+/// and `J^∞` differ by 7.1e-4 and 7.6e-4 relative and `D` by 5.7e-4 (max-entry relative);
+/// the expert is optimal for `J^∞`, so `D^∞ω = 0` exactly but `D^Tω ≠ 0`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Horizon {
     /// `J^T = E[Σ_{t<T} γ^t φ(s_t, a_t)]`, what Monte-Carlo estimates over `T`-step episodes

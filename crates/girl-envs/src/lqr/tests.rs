@@ -338,6 +338,29 @@ fn reference_jacobians_match_settings_section_9() {
     }
 }
 
+#[test]
+fn optimal_experts_have_zero_scalarized_gradient_up_to_20_dimensions() {
+    // Table 1's 5-D weights (settings.md §7.3) and random weights at 10 and 20 dimensions:
+    // D^∞ ω_E = 0 to 1e-9 relative (measured ≈ 1e-14), and the finite-horizon routes agree.
+    let mut rng = stream(50, 0);
+    let table1 = vec![0.0188, 0.2683, 0.0816, 0.5197, 0.1116];
+    for w in [
+        table1,
+        random_weights(&mut rng, 10),
+        random_weights(&mut rng, 20),
+    ] {
+        let lqr = Lqr::paper(w.len()).unwrap();
+        let expert = lqr.expert_policy(&w, 1.0).unwrap();
+        let d = lqr.exact_jacobian(&expert, Horizon::Infinite).unwrap();
+        assert!(norm(&dot(&d, &w)) <= 1e-9 * max_col_norm(&d));
+        if w.len() <= 10 {
+            let dt = lqr.exact_jacobian(&expert, Horizon::Finite(50)).unwrap();
+            let d2 = jacobian_by_recursion(&lqr, &expert, 50);
+            assert_close(&dt, &d2, 1e-11, max_col_norm(&d2), "routes (2) vs (3)");
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Values: closed forms and independent routes
 // ---------------------------------------------------------------------------------------------
@@ -748,6 +771,20 @@ fn enac_target_for_a_full_gain_tends_to_minus_two_sigma_e() {
         assert_close(&xr, &expected, 1e-9, scale, "x* vs −2ΣE");
         assert_close(&nr, &expected, 1e-9, scale, "F⁻¹∇J vs −2ΣE");
     }
+}
+
+#[test]
+fn enac_target_rejects_a_singular_normal_matrix() {
+    // One step from a fixed start: E[g gᵀ] = Σ⁻¹ ⊗ s0 s0ᵀ has rank m for a full gain.
+    let lqr = Lqr::builder(2).horizon(1).build().unwrap();
+    let k = mat(&[&[-0.5, 0.0], &[0.0, -0.5]]);
+    let policy = linear_policy(&k, &Mat::identity(2, 2));
+    assert!(matches!(
+        lqr.enac_target(&policy),
+        Err(EnvError::NotPositiveDefinite { .. })
+    ));
+    // The diagonal model only sees the diagonal of M₀: fine.
+    assert!(lqr.enac_target(&diag_policy(&[-0.5, -0.5], 1.0)).is_ok());
 }
 
 // ---------------------------------------------------------------------------------------------
