@@ -51,5 +51,5 @@ pub enum SolveError {
     NoValidSupport,
     /// The policy-gradient estimator failed during a paper-faithful GIRL evaluation.
     #[error("gradient estimation failed: {0}")]
-    Gradient(String),
+    Gradient(#[from] girl_gradient::GradientError),
 }

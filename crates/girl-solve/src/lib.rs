@@ -10,7 +10,8 @@
 //!   max-expert-value selection, the sign rule);
 //! - [`Girl`], linear GIRL on a cached `D`, settings §5 (exact active-set QP for `x = 2`,
 //!   simplex-method LP for `x ∈ {1, ∞}`);
-//! - the Theorem 2 error bound, settings §6 ([`theorem2_bound`], [`data_driven_epsilon`]).
+//! - the Theorem 2 error bound, settings §6 ([`inradius`], [`theorem2_bound`], [`error_bound`],
+//!   [`data_driven_epsilon`]).
 //!
 //! Invariants: this crate performs no I/O, prints nothing and draws no random numbers except
 //! the fixed-seed `ChaCha8Rng` stream of the sparsest-member local search (seed `0x5A4D1F`,
@@ -18,6 +19,7 @@
 //! as its default. Weights are always returned on the simplex `Δ^{q−1}` in the caller's
 //! feature numbering, dropped features at 0.
 
+mod bound;
 mod error;
 mod girl;
 mod linalg;
@@ -28,6 +30,10 @@ mod qp;
 pub mod simplex;
 mod sparsest;
 
+pub use bound::{
+    AFFINE_RANK_TOL, DEFAULT_CONFIDENCE_DELTA, ErrorBound, Inradius, data_driven_epsilon,
+    error_bound, inradius, theorem2_bound,
+};
 pub use error::SolveError;
 pub use girl::{Girl, GirlDiagnostics, GirlNorm, GirlResult, GirlTermination};
 pub use linalg::RANK_EPS;
