@@ -78,6 +78,9 @@ pub fn cell_seed(master: u64, factors: &[u64]) -> u64 {
     z
 }
 
+/// One estimate: `D̂` and its reported standard errors.
+type Sample = (Mat<f64>, Option<Mat<f64>>);
+
 /// One row of the table.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorRow {
@@ -115,8 +118,8 @@ pub fn run(grid: &EstimatorGrid, progress: &dyn Progress) -> Result<Vec<Estimato
         let policy = lqr.expert_policy(&expert_weights(dim), 1.0)?;
         let exact = lqr.exact_jacobian(&policy, Horizon::Finite(lqr.horizon()))?;
         let enac_target = lqr.enac_target(&policy)?;
-        // cells[dataset][episode_index][estimator] = (D̂, stderr)
-        let cells: Vec<Vec<Vec<(Mat<f64>, Option<Mat<f64>>)>>> = (0..grid.datasets)
+        // cells[dataset][episode_index][estimator]
+        let cells: Vec<Vec<Vec<Sample>>> = (0..grid.datasets)
             .into_par_iter()
             .map(|k| {
                 let seed = cell_seed(grid.seed, &[dim as u64, k as u64]);
@@ -146,7 +149,7 @@ pub fn run(grid: &EstimatorGrid, progress: &dyn Progress) -> Result<Vec<Estimato
                 } else {
                     (&exact, "exact finite-horizon D^T")
                 };
-                let samples: Vec<&(Mat<f64>, Option<Mat<f64>>)> =
+                let samples: Vec<&Sample> =
                     cells.iter().map(|c| &c[ni][ei]).collect();
                 rows.push(summarize(dim, n, e, target, target_name, &samples));
             }
@@ -162,7 +165,7 @@ fn summarize(
     estimator: Estimator,
     target: &Mat<f64>,
     target_name: &'static str,
-    samples: &[&(Mat<f64>, Option<Mat<f64>>)],
+    samples: &[&Sample],
 ) -> EstimatorRow {
     let (d, q) = (target.nrows(), target.ncols());
     let r = samples.len() as f64;

@@ -38,6 +38,8 @@ enum Command {
     Lqr(LqrCommand),
     /// Estimate the per-feature policy-gradient Jacobian D from demonstrations.
     Jacobian(JacobianArgs),
+    /// Recover reward weights from demonstrations (PGIRL or GIRL).
+    Fit(FitArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -159,6 +161,38 @@ struct JacobianArgs {
     #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
     gamma: f64,
     /// Print JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct FitArgs {
+    /// Demonstrations (.csv or .npz).
+    #[arg(long)]
+    demos: PathBuf,
+    /// Policy file (JSON); without "theta" the parameters are fitted by maximum likelihood.
+    #[arg(long)]
+    policy: PathBuf,
+    /// Estimator: r, rb, g, gb or enac.
+    #[arg(long)]
+    estimator: String,
+    /// Solver: pgirl or girl.
+    #[arg(long, default_value = "pgirl")]
+    solver: String,
+    /// Discount factor γ in (0, 1].
+    #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
+    gamma: f64,
+    /// GIRL mode: `fast` (QP on the cached Jacobian) or `reestimate` (paper-faithful search that
+    /// re-estimates the gradient at every evaluation).
+    #[arg(long, default_value = "fast")]
+    girl_mode: String,
+    /// Evaluation cap of the paper-faithful GIRL search.
+    #[arg(long, default_value_t = 500)]
+    max_evals: usize,
+    /// Confidence δ of the data-driven Theorem 2 bound (the bound holds with probability 1 − δ).
+    #[arg(long, default_value_t = girl_solve::DEFAULT_CONFIDENCE_DELTA)]
+    delta: f64,
+    /// Print the results record (JSON) on stdout.
     #[arg(long)]
     json: bool,
 }
@@ -438,6 +472,220 @@ fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
     Ok(())
 }
 
+fn dropped_json(dropped: &[girl_solve::DroppedFeature]) -> Value {
+    use girl_solve::DropReason;
+    Value::Array(
+        dropped
+            .iter()
+            .map(|f| {
+                let (rule, extra) = match f.reason {
+                    DropReason::ZeroInData => ("zero_in_data", json!({})),
+                    DropReason::ConstantInData { value } => {
+                        ("constant_in_data", json!({ "value": value }))
+                    }
+                    DropReason::LinearlyDependentInData { residual } => (
+                        "linearly_dependent_in_data",
+                        json!({ "residual": residual }),
+                    ),
+                    DropReason::ZeroGradient { relative_norm } => {
+                        ("zero_gradient", json!({ "relative_norm": relative_norm }))
+                    }
+                    DropReason::ParallelGradient { kept, cosine } => (
+                        "parallel_gradient",
+                        json!({ "duplicate_of": kept, "cosine": cosine }),
+                    ),
+                    _ => ("other", json!({ "detail": format!("{:?}", f.reason) })),
+                };
+                let mut v = json!({ "index": f.index, "rule": rule });
+                if let (Value::Object(m), Value::Object(e)) = (&mut v, extra) {
+                    m.extend(e);
+                }
+                v
+            })
+            .collect(),
+    )
+}
+
+fn branch_json(branch: &girl_solve::Branch) -> Value {
+    use girl_solve::Branch;
+    match branch {
+        Branch::SingleFeature => json!({ "kind": "single_feature" }),
+        Branch::UniqueNullVector => json!({ "kind": "unique_null_vector" }),
+        Branch::MinNormDirection {
+            smallest_singular_value,
+        } => {
+            json!({ "kind": "min_norm_direction", "smallest_singular_value": smallest_singular_value })
+        }
+        Branch::SparsestMember {
+            mode,
+            supports_evaluated,
+            best_f,
+        } => json!({
+            "kind": "sparsest_member",
+            "mode": format!("{mode:?}").to_lowercase(),
+            "supports_evaluated": supports_evaluated,
+            "best_f": best_f,
+        }),
+        Branch::MaxExpertValue {
+            expert_value,
+            lp_iterations,
+        } => {
+            json!({ "kind": "max_expert_value", "expert_value": expert_value, "lp_iterations": lp_iterations })
+        }
+        Branch::MaxExpertValueFallback { infeasibility } => {
+            json!({ "kind": "max_expert_value_fallback", "infeasibility": infeasibility })
+        }
+        other => json!({ "kind": format!("{other:?}") }),
+    }
+}
+
+fn fit_command(a: &FitArgs) -> CliResult<()> {
+    check_gamma(a.gamma)?;
+    let estimator = parse_estimator(&a.estimator)?;
+    let solver = match a.solver.as_str() {
+        "pgirl" | "girl" => a.solver.as_str(),
+        other => return Err(format!("unknown solver '{other}' (expected pgirl or girl)")),
+    };
+    match a.girl_mode.as_str() {
+        "fast" => {}
+        "reestimate" => {
+            return Err("--girl-mode reestimate is not available yet".into());
+        }
+        other => {
+            return Err(format!(
+                "unknown --girl-mode '{other}' (expected fast or reestimate)"
+            ));
+        }
+    }
+    if !(a.delta > 0.0 && a.delta < 1.0) {
+        return Err(format!("--delta must be in (0, 1), got {}", a.delta));
+    }
+    let t0 = Instant::now();
+    let data = load_demos(&a.demos)?;
+    let spec = load_policy_spec(&a.policy)?;
+    let policy_name = a.policy.display().to_string();
+    let policy = spec
+        .gaussian(data.state_dim(), data.action_dim(), &policy_name)
+        .map_err(|e| e.to_string())?;
+    let t_load = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let est = girl_gradient::estimate(estimator, &data, &policy, a.gamma)
+        .map_err(|e| format!("{}: {e}", a.demos.display()))?;
+    let t_gradient = t1.elapsed().as_secs_f64();
+    for w in &est.warnings {
+        eprintln!("warning: {w}");
+    }
+
+    let t2 = Instant::now();
+    let (weights, diagnostics, kept) = if solver == "pgirl" {
+        let r = girl_solve::Pgirl::new()
+            .solve_with_data(&est.jacobian, &data)
+            .map_err(|e| e.to_string())?;
+        let d = &r.diagnostics;
+        let diag = json!({
+            "kept": d.kept,
+            "dropped": dropped_json(&d.dropped),
+            "singular_values_d": d.singular_values_d,
+            "singular_values_x": d.singular_values_x,
+            "rank": d.rank,
+            "rank_d": d.rank_d,
+            "null_space_dim": d.null_space_dim,
+            "residual_norm": d.residual_norm,
+            "branch": branch_json(&d.branch),
+            "projected": d.projected,
+            "raw": d.raw,
+            "rank_limited_by_episodes": d.rank_limited_by_episodes,
+        });
+        (r.weights.clone(), diag, d.kept.clone())
+    } else {
+        let r = girl_solve::Girl::new()
+            .solve_with_data(&est.jacobian, &data)
+            .map_err(|e| e.to_string())?;
+        let d = &r.diagnostics;
+        let diag = json!({
+            "kept": d.kept,
+            "dropped": dropped_json(&d.dropped),
+            "objective": r.objective,
+            "iterations": d.iterations,
+            "termination": format!("{:?}", d.termination),
+            "delta": d.delta,
+            "gradient_norm": d.gradient_norm,
+            "regularized": d.regularized,
+        });
+        (r.weights.clone(), diag, d.kept.clone())
+    };
+    let t_solve = t2.elapsed().as_secs_f64();
+
+    // Theorem 2 on the kept features, with data-driven radii at confidence 1 − δ.
+    let bound = est.covariance.as_ref().and_then(|cov| {
+        let kept_cov: Vec<Mat<f64>> = kept.iter().map(|&r| cov[r].clone()).collect();
+        let kept_d = Mat::from_fn(est.jacobian.nrows(), kept.len(), |i, j| {
+            est.jacobian[(i, kept[j])]
+        });
+        let eps = girl_solve::data_driven_epsilon(&kept_cov, est.n_episodes, a.delta).ok()?;
+        let b = girl_solve::error_bound(&kept_d, &eps).ok()?;
+        Some(json!({
+            "bound_l2": b.bound,
+            "informative": b.informative,
+            "epsilon_bar": b.epsilon_bar,
+            "epsilons": eps,
+            "inradius": b.inradius.radius,
+            "degenerate": b.inradius.degenerate,
+            "delta": a.delta,
+            "assumptions": "expert optimal for a linear reward in these features; per-column \
+                            gradient errors bounded by Markov's inequality with a union bound \
+                            over the kept features (settings.md §6)",
+        }))
+    });
+
+    let record = json!({
+        "weights": weights,
+        "algorithm": solver,
+        "estimator": estimator.short_name(),
+        "gamma": a.gamma,
+        "n_episodes": est.n_episodes,
+        "total_steps": data.total_steps(),
+        "jacobian": matrix_rows(&est.jacobian),
+        "stderr": est.stderr.as_ref().map(matrix_rows),
+        "diagnostics": diagnostics,
+        "error_bound": bound,
+        "warnings": est.warnings,
+        "policy": serde_json::to_value(&spec).map_err(|e| e.to_string())?,
+        "timing_s": { "load": t_load, "gradient": t_gradient, "solve": t_solve },
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&record).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!(
+            "{solver} with estimator {} on {} episodes ({} steps)",
+            estimator.short_name(),
+            est.n_episodes,
+            data.total_steps()
+        );
+        println!("{:>8} {:>12}", "feature", "weight");
+        for (i, w) in weights.iter().enumerate() {
+            println!("{:>8} {:>12.6}", format!("phi{i}"), w);
+        }
+        if let Some(b) = &record["error_bound"].as_object() {
+            println!(
+                "Theorem 2 bound on ||w_E - w||_2 (confidence {:.0}%): {:.4}",
+                100.0 * (1.0 - a.delta),
+                b["bound_l2"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        println!(
+            "time: load {:.3} s, gradient {:.3} s, solve {:.3} s",
+            t_load, t_gradient, t_solve
+        );
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -452,6 +700,7 @@ fn main() -> ExitCode {
         Command::Lqr(LqrCommand::Exact(a)) => lqr_exact(a),
         Command::Lqr(LqrCommand::Expert(a)) => lqr_expert(a),
         Command::Jacobian(a) => jacobian_command(a),
+        Command::Fit(a) => fit_command(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
