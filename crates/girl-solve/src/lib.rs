@@ -10,17 +10,21 @@
 //!   max-expert-value selection, the sign rule);
 //! - [`Girl`], linear GIRL on a cached `D`, settings §5 (exact active-set QP for `x = 2`,
 //!   simplex-method LP for `x ∈ {1, ∞}`);
+//! - [`GeneralGirl`], GIRL with a general reward [`ParametricReward`] (paper-faithful
+//!   Nelder–Mead mode of settings §5, one `girl-gradient` estimator pass per evaluation);
 //! - the Theorem 2 error bound, settings §6 ([`inradius`], [`theorem2_bound`], [`error_bound`],
 //!   [`data_driven_epsilon`]).
 //!
 //! Invariants: this crate performs no I/O, prints nothing and draws no random numbers except
-//! the fixed-seed `ChaCha8Rng` stream of the sparsest-member local search (seed `0x5A4D1F`,
-//! settings §4 step 5). Every tolerance of the spec is a named parameter with the spec's value
+//! two fixed-seed `ChaCha8Rng` streams, independent of any data seed: the starts of the
+//! sparsest-member local search (seed `0x5A4D1F`, stream 0; settings §4 step 5) and the 7
+//! random starts of the non-linear GIRL search (same seed, stream 1; settings §5). Every tolerance of the spec is a named parameter with the spec's value
 //! as its default. Weights are always returned on the simplex `Δ^{q−1}` in the caller's
 //! feature numbering, dropped features at 0.
 
 mod bound;
 mod error;
+mod general;
 mod girl;
 mod linalg;
 mod lp;
@@ -35,6 +39,10 @@ pub use bound::{
     error_bound, inradius, theorem2_bound,
 };
 pub use error::SolveError;
+pub use general::{
+    Domain, GeneralGirl, GeneralGirlDiagnostics, GeneralGirlResult, LinearReward, MULTI_START_SEED,
+    ParametricReward, SearchTermination, StartReport,
+};
 pub use girl::{Girl, GirlDiagnostics, GirlNorm, GirlResult, GirlTermination};
 pub use linalg::RANK_EPS;
 pub use pgirl::{

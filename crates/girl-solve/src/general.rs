@@ -1,0 +1,663 @@
+//! GIRL with a general parametric reward `R(s, a; ω)`: the paper-faithful, derivative-free mode
+//! of settings §5 (used for Table 1) and the general path for rewards non-linear in `ω`.
+//!
+//! One evaluation = one pass of the chosen policy-gradient estimator over all trajectories with
+//! the scalar reward `R(·; ω)`, giving `ĝ(ω)` and `C(ω) = ½‖ĝ(ω)‖²` (paper eq. (1), `x = y = 2`).
+//! The optimizer is Nelder–Mead on `z ∈ R^q` with `ω = map(z)` (the exact Euclidean projection
+//! onto the simplex for the simplex domain), started at the centre of the domain with initial
+//! steps 0.1, stopped when the spread of `C` over the Nelder–Mead simplex is
+//! `≤ 1e-12·max(1, C_best)` or after 500 evaluations (per start).
+//!
+//! Convexity: for rewards affine in `ω` the objective is convex (one start suffices). The
+//! paper's Lemma 1 extends this to rewards convex in `ω`, which is false (settings §5), so for
+//! non-linear rewards the search is local: by default 8 starts (the centre plus 7 draws from a
+//! fixed-seed ChaCha8 stream), best objective returned.
+
+use faer::Mat;
+use girl_gradient::{Estimator, StepRewards, Workspace};
+use girl_mdp::{Dataset, Episode};
+use girl_policy::DifferentiablePolicy;
+use rand::RngExt;
+
+use crate::simplex::project_onto_simplex;
+use crate::{Result, SolveError};
+
+/// A reward `R(s, a; ω)` with parameters `ω ∈ R^q`, evaluated on the steps of a dataset's
+/// episodes (settings §1: on the pre-step state; the episode gives access to states, actions and
+/// the stored reward features).
+///
+/// Implementations are called once per step per objective evaluation and must not allocate.
+pub trait ParametricReward {
+    /// Number of parameters `q`.
+    fn n_params(&self) -> usize;
+
+    /// `R(s_t, a_t; ω)` for step `t` of `episode`.
+    fn value(&self, episode: &Episode<'_>, t: usize, omega: &[f64]) -> f64;
+
+    /// `∂R(s_t, a_t; ω)/∂ω` into `out` (length `q`).
+    fn gradient(&self, episode: &Episode<'_>, t: usize, omega: &[f64], out: &mut [f64]);
+
+    /// Whether `R` is affine in `ω` (then `C` is convex and one start suffices). Default false.
+    fn is_affine(&self) -> bool {
+        false
+    }
+
+    /// Checks once per solve that the reward can be evaluated on `data`. Default: accept.
+    fn check_dataset(&self, data: &Dataset) -> Result<()> {
+        let _ = data;
+        Ok(())
+    }
+}
+
+/// The linear reward `R(s, a; ω) = ωᵀφ(s, a)` over the dataset's stored reward features
+/// (settings §1). With it, `ĝ(ω) = Dω` exactly (the estimators are linear in the reward), so the
+/// paper-faithful search and [`Girl`](crate::Girl) minimize the same objective.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LinearReward {
+    q: usize,
+}
+
+impl LinearReward {
+    /// Linear reward over `q` features.
+    pub fn new(q: usize) -> Self {
+        Self { q }
+    }
+
+    /// Linear reward over all features of `data`.
+    pub fn of(data: &Dataset) -> Self {
+        Self {
+            q: data.feature_dim(),
+        }
+    }
+}
+
+impl ParametricReward for LinearReward {
+    fn n_params(&self) -> usize {
+        self.q
+    }
+
+    #[inline]
+    fn value(&self, episode: &Episode<'_>, t: usize, omega: &[f64]) -> f64 {
+        episode
+            .features(t)
+            .iter()
+            .zip(omega)
+            .map(|(f, w)| f * w)
+            .sum()
+    }
+
+    #[inline]
+    fn gradient(&self, episode: &Episode<'_>, t: usize, _omega: &[f64], out: &mut [f64]) {
+        out.copy_from_slice(episode.features(t));
+    }
+
+    fn is_affine(&self) -> bool {
+        true
+    }
+
+    fn check_dataset(&self, data: &Dataset) -> Result<()> {
+        if data.feature_dim() != self.q {
+            return Err(SolveError::FeatureCountMismatch {
+                what: "dataset (LinearReward)",
+                expected: self.q,
+                found: data.feature_dim(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The scalar reward `R(·; ω)` as a one-dimensional [`StepRewards`] source.
+struct ScalarReward<'a, R: ?Sized> {
+    reward: &'a R,
+    omega: &'a [f64],
+}
+
+impl<R: ParametricReward + ?Sized> StepRewards for ScalarReward<'_, R> {
+    fn dim(&self) -> usize {
+        1
+    }
+
+    #[inline]
+    fn rewards(&self, episode: &Episode<'_>, t: usize, out: &mut [f64]) {
+        out[0] = self.reward.value(episode, t, self.omega);
+    }
+}
+
+/// `∂R(·; ω)/∂ω` as a `q`-dimensional [`StepRewards`] source.
+struct RewardGradient<'a, R: ?Sized> {
+    reward: &'a R,
+    omega: &'a [f64],
+}
+
+impl<R: ParametricReward + ?Sized> StepRewards for RewardGradient<'_, R> {
+    fn dim(&self) -> usize {
+        self.reward.n_params()
+    }
+
+    #[inline]
+    fn rewards(&self, episode: &Episode<'_>, t: usize, out: &mut [f64]) {
+        self.reward.gradient(episode, t, self.omega, out);
+    }
+}
+
+/// The set `ω` ranges over, and how Nelder–Mead's `z ∈ R^q` maps onto it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum Domain {
+    /// `ω = Π_Δ(z)`, the exact Euclidean projection onto the simplex; centre `1/q`.
+    #[default]
+    Simplex,
+    /// `ω = clip(z, lower, upper)` componentwise; centre `(lower + upper)/2`.
+    Box {
+        /// Lower bounds (length `q`).
+        lower: Vec<f64>,
+        /// Upper bounds (length `q`, `≥ lower`).
+        upper: Vec<f64>,
+    },
+    /// `ω = z`; the start is `1/q` (there is no centre). For linear rewards the minimizer is
+    /// the trivial `ω = 0`: use this domain for rewards whose parametrization removes the scale.
+    Unconstrained,
+}
+
+impl Domain {
+    fn map(&self, z: &[f64]) -> Vec<f64> {
+        match self {
+            Domain::Simplex => project_onto_simplex(z),
+            Domain::Box { lower, upper } => z
+                .iter()
+                .zip(lower.iter().zip(upper))
+                .map(|(v, (l, u))| v.clamp(*l, *u))
+                .collect(),
+            Domain::Unconstrained => z.to_vec(),
+        }
+    }
+
+    fn centre(&self, q: usize) -> Vec<f64> {
+        match self {
+            Domain::Simplex | Domain::Unconstrained => vec![1.0 / q as f64; q],
+            Domain::Box { lower, upper } => lower
+                .iter()
+                .zip(upper)
+                .map(|(l, u)| 0.5 * (l + u))
+                .collect(),
+        }
+    }
+
+    /// A random start: Dirichlet(1) on the simplex, uniform in the box, `1/q + U[−1, 1]^q`
+    /// unconstrained.
+    fn draw(&self, q: usize, rng: &mut girl_mdp::rng::ChaCha8Rng) -> Vec<f64> {
+        match self {
+            Domain::Simplex => {
+                let e: Vec<f64> = (0..q).map(|_| -(1.0 - rng.random::<f64>()).ln()).collect();
+                let s: f64 = e.iter().sum();
+                e.iter().map(|v| v / s).collect()
+            }
+            Domain::Box { lower, upper } => lower
+                .iter()
+                .zip(upper)
+                .map(|(l, u)| l + (u - l) * rng.random::<f64>())
+                .collect(),
+            Domain::Unconstrained => (0..q)
+                .map(|_| 1.0 / q as f64 + 2.0 * rng.random::<f64>() - 1.0)
+                .collect(),
+        }
+    }
+
+    fn check(&self, q: usize) -> Result<()> {
+        if let Domain::Box { lower, upper } = self {
+            if lower.len() != q || upper.len() != q {
+                return Err(SolveError::FeatureCountMismatch {
+                    what: "box bounds",
+                    expected: q,
+                    found: lower.len().min(upper.len()),
+                });
+            }
+            if lower
+                .iter()
+                .zip(upper)
+                .any(|(l, u)| !(l.is_finite() && u.is_finite() && l <= u))
+            {
+                return Err(SolveError::InvalidParameter {
+                    name: "box bounds",
+                    reason: "bounds must be finite with lower <= upper".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why one Nelder–Mead run stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum SearchTermination {
+    /// The spread of `C` over the Nelder–Mead simplex fell to `≤ spread_tol·max(1, C_best)`.
+    Converged,
+    /// The evaluation cap was reached.
+    EvaluationCap,
+}
+
+/// One start of the search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StartReport {
+    /// The start `z₀`.
+    pub start: Vec<f64>,
+    /// The best `ω = map(z)` found from it.
+    pub weights: Vec<f64>,
+    /// `C` at `weights`.
+    pub objective: f64,
+    /// Objective evaluations used by this start.
+    pub evaluations: usize,
+    /// Why it stopped.
+    pub termination: SearchTermination,
+}
+
+/// Diagnostics of a paper-faithful GIRL solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneralGirlDiagnostics {
+    /// Total objective evaluations (estimator passes) over all starts.
+    pub evaluations: usize,
+    /// Whether the best start stopped at the evaluation cap.
+    pub cap_hit: bool,
+    /// Why the best start stopped.
+    pub termination: SearchTermination,
+    /// Every start, in order (the centre first).
+    pub starts: Vec<StartReport>,
+}
+
+/// Output of [`GeneralGirl::solve`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneralGirlResult {
+    /// The best `ω` (in the domain).
+    pub weights: Vec<f64>,
+    /// `C(ω) = ½‖ĝ(ω)‖²`.
+    pub objective: f64,
+    /// `ĝ(ω)`, the estimated policy gradient at the returned weights (length `d`).
+    pub gradient: Vec<f64>,
+    /// Evaluations, termination, per-start reports.
+    pub diagnostics: GeneralGirlDiagnostics,
+}
+
+/// Default seed of the multi-start draws (stream 1 of `girl_mdp::rng::stream(0x5A4D1F, ·)`,
+/// independent of any data seed; the sparsest-member search uses stream 0 of the same seed).
+pub const MULTI_START_SEED: u64 = 0x5A4D1F;
+
+/// GIRL with a general reward, paper-faithful mode (settings §5): derivative-free Nelder–Mead
+/// on `C(ω) = ½‖ĝ(ω)‖²`, one estimator pass per evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneralGirl {
+    estimator: Estimator,
+    gamma: f64,
+    domain: Domain,
+    max_evaluations: usize,
+    spread_tol: f64,
+    initial_step: f64,
+    starts: Option<usize>,
+    seed: u64,
+}
+
+impl GeneralGirl {
+    /// Defaults of settings §5: simplex domain, 500 evaluations per start, spread tolerance
+    /// `1e-12`, initial steps 0.1, 1 start for affine rewards and 8 otherwise.
+    pub fn new(estimator: Estimator, gamma: f64) -> Self {
+        Self {
+            estimator,
+            gamma,
+            domain: Domain::Simplex,
+            max_evaluations: 500,
+            spread_tol: 1e-12,
+            initial_step: 0.1,
+            starts: None,
+            seed: MULTI_START_SEED,
+        }
+    }
+
+    /// The domain of `ω`.
+    pub fn domain(mut self, domain: Domain) -> Self {
+        self.domain = domain;
+        self
+    }
+
+    /// Evaluation cap per start. Default 500.
+    pub fn max_evaluations(mut self, n: usize) -> Self {
+        self.max_evaluations = n;
+        self
+    }
+
+    /// Relative spread tolerance of the stopping rule. Default `1e-12`.
+    pub fn spread_tol(mut self, tol: f64) -> Self {
+        self.spread_tol = tol;
+        self
+    }
+
+    /// Initial Nelder–Mead step along each coordinate. Default 0.1.
+    pub fn initial_step(mut self, step: f64) -> Self {
+        self.initial_step = step;
+        self
+    }
+
+    /// Number of starts (the centre plus `n − 1` draws). Default: 1 if the reward is affine,
+    /// else 8.
+    pub fn starts(mut self, n: usize) -> Self {
+        self.starts = Some(n);
+        self
+    }
+
+    /// Seed of the multi-start draws. Default [`MULTI_START_SEED`].
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+
+    fn check(&self, q: usize) -> Result<()> {
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(SolveError::InvalidParameter {
+                name: "gamma",
+                reason: format!("must be in (0, 1], got {}", self.gamma),
+            });
+        }
+        if q == 0 {
+            return Err(SolveError::InvalidParameter {
+                name: "reward",
+                reason: "the reward has no parameters".into(),
+            });
+        }
+        if self.max_evaluations < q + 1 {
+            return Err(SolveError::InvalidParameter {
+                name: "max_evaluations",
+                reason: format!("must be at least q + 1 = {}", q + 1),
+            });
+        }
+        if !(self.spread_tol.is_finite() && self.spread_tol >= 0.0) {
+            return Err(SolveError::InvalidParameter {
+                name: "spread_tol",
+                reason: format!("must be finite and >= 0, got {}", self.spread_tol),
+            });
+        }
+        if !(self.initial_step.is_finite() && self.initial_step > 0.0) {
+            return Err(SolveError::InvalidParameter {
+                name: "initial_step",
+                reason: format!("must be finite and > 0, got {}", self.initial_step),
+            });
+        }
+        if self.starts == Some(0) {
+            return Err(SolveError::InvalidParameter {
+                name: "starts",
+                reason: "must be at least 1".into(),
+            });
+        }
+        self.domain.check(q)
+    }
+
+    /// `C(ω) = ½‖ĝ(ω)‖²` and `ĝ(ω)` (one estimator pass with the scalar reward `R(·; ω)`).
+    pub fn objective<P, R>(
+        &self,
+        data: &Dataset,
+        policy: &P,
+        reward: &R,
+        omega: &[f64],
+    ) -> Result<(f64, Vec<f64>)>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        R: ParametricReward + ?Sized,
+    {
+        let mut ws = Workspace::new();
+        let mut g = Mat::zeros(policy.n_params(), 1);
+        self.evaluate(&mut ws, &mut g, data, policy, reward, omega)
+    }
+
+    /// `∇_ω C = ĝ(ω)ᵀ ∂ĝ/∂ω`, with `∂ĝ/∂ω` (`d × q`) the estimator applied to the reward
+    /// gradient `∂R/∂ω` (the estimators are linear in the reward). Counts as `1 + q` evaluations
+    /// in the sense of settings §5. Returns `(C, ∇_ω C)`.
+    pub fn objective_gradient<P, R>(
+        &self,
+        data: &Dataset,
+        policy: &P,
+        reward: &R,
+        omega: &[f64],
+    ) -> Result<(f64, Vec<f64>)>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        R: ParametricReward + ?Sized,
+    {
+        let (c, g) = self.objective(data, policy, reward, omega)?;
+        let dg = girl_gradient::jacobian_with_rewards(
+            self.estimator,
+            data,
+            policy,
+            self.gamma,
+            &RewardGradient { reward, omega },
+        )?;
+        let grad = (0..dg.ncols())
+            .map(|j| (0..dg.nrows()).map(|i| g[i] * dg[(i, j)]).sum())
+            .collect();
+        Ok((c, grad))
+    }
+
+    fn evaluate<P, R>(
+        &self,
+        ws: &mut Workspace,
+        g: &mut Mat<f64>,
+        data: &Dataset,
+        policy: &P,
+        reward: &R,
+        omega: &[f64],
+    ) -> Result<(f64, Vec<f64>)>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        R: ParametricReward + ?Sized,
+    {
+        ws.jacobian_into(
+            self.estimator,
+            data,
+            policy,
+            self.gamma,
+            &ScalarReward { reward, omega },
+            g.as_mut(),
+        )?;
+        let gv: Vec<f64> = (0..g.nrows()).map(|i| g[(i, 0)]).collect();
+        let c = 0.5 * gv.iter().map(|x| x * x).sum::<f64>();
+        Ok((c, gv))
+    }
+
+    /// Runs the search (see the module docs) and returns the best start.
+    pub fn solve<P, R>(&self, data: &Dataset, policy: &P, reward: &R) -> Result<GeneralGirlResult>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        R: ParametricReward + ?Sized,
+    {
+        let q = reward.n_params();
+        self.check(q)?;
+        reward.check_dataset(data)?;
+        let n_starts = self
+            .starts
+            .unwrap_or(if reward.is_affine() { 1 } else { 8 });
+        let mut rng = girl_mdp::rng::stream(self.seed, 1);
+        let mut starts = vec![self.domain.centre(q)];
+        while starts.len() < n_starts {
+            starts.push(self.domain.draw(q, &mut rng));
+        }
+        let mut ws = Workspace::new();
+        let mut g = Mat::zeros(policy.n_params(), 1);
+        let mut reports = Vec::with_capacity(n_starts);
+        let mut best: Option<(usize, Vec<f64>)> = None; // (report index, gradient)
+        for z0 in starts {
+            let mut f = |z: &[f64]| -> Result<f64> {
+                let omega = self.domain.map(z);
+                Ok(self
+                    .evaluate(&mut ws, &mut g, data, policy, reward, &omega)?
+                    .0)
+            };
+            let nm = nelder_mead(
+                &mut f,
+                &z0,
+                self.initial_step,
+                self.max_evaluations,
+                self.spread_tol,
+            )?;
+            let weights = self.domain.map(&nm.x);
+            let (objective, grad) =
+                self.evaluate(&mut ws, &mut g, data, policy, reward, &weights)?;
+            reports.push(StartReport {
+                start: z0,
+                weights,
+                objective,
+                evaluations: nm.evaluations,
+                termination: nm.termination,
+            });
+            let idx = reports.len() - 1;
+            let better = match &best {
+                None => true,
+                Some((b, _)) => objective < reports[*b].objective,
+            };
+            if better {
+                best = Some((idx, grad));
+            }
+        }
+        let (b, gradient) = best.expect("at least one start");
+        let r = &reports[b];
+        Ok(GeneralGirlResult {
+            weights: r.weights.clone(),
+            objective: r.objective,
+            gradient,
+            diagnostics: GeneralGirlDiagnostics {
+                evaluations: reports.iter().map(|s| s.evaluations).sum(),
+                cap_hit: r.termination == SearchTermination::EvaluationCap,
+                termination: r.termination,
+                starts: reports,
+            },
+        })
+    }
+}
+
+struct NmOutcome {
+    x: Vec<f64>,
+    evaluations: usize,
+    termination: SearchTermination,
+}
+
+/// Nelder–Mead (standard coefficients: reflection 1, expansion 2, contraction ½, shrink ½) from
+/// the simplex `{x0, x0 + step·e_i}`; stops when `max f − min f ≤ tol·max(1, |f_best|)` over
+/// the vertices, or when `max_evals` evaluations have been made.
+fn nelder_mead<F>(f: &mut F, x0: &[f64], step: f64, max_evals: usize, tol: f64) -> Result<NmOutcome>
+where
+    F: FnMut(&[f64]) -> Result<f64>,
+{
+    let n = x0.len();
+    let mut evals = 0usize;
+    let mut pts: Vec<Vec<f64>> = Vec::with_capacity(n + 1);
+    let mut vals: Vec<f64> = Vec::with_capacity(n + 1);
+    pts.push(x0.to_vec());
+    for i in 0..n {
+        let mut p = x0.to_vec();
+        p[i] += step;
+        pts.push(p);
+    }
+    for p in &pts {
+        vals.push(f(p)?);
+        evals += 1;
+    }
+    let termination = loop {
+        // Order vertices by value (stable: ties keep their order).
+        let mut order: Vec<usize> = (0..=n).collect();
+        order.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]));
+        pts = order.iter().map(|&i| pts[i].clone()).collect();
+        vals = order.iter().map(|&i| vals[i]).collect();
+        let (fbest, fworst) = (vals[0], vals[n]);
+        if fworst - fbest <= tol * fbest.abs().max(1.0) {
+            break SearchTermination::Converged;
+        }
+        if evals >= max_evals {
+            break SearchTermination::EvaluationCap;
+        }
+        let centroid: Vec<f64> = (0..n)
+            .map(|j| pts[..n].iter().map(|p| p[j]).sum::<f64>() / n as f64)
+            .collect();
+        let along = |t: f64, from: &[f64]| -> Vec<f64> {
+            centroid
+                .iter()
+                .zip(from)
+                .map(|(c, x)| c + t * (x - c))
+                .collect()
+        };
+        let xr = along(-1.0, &pts[n]);
+        let fr = f(&xr)?;
+        evals += 1;
+        if fr < vals[0] {
+            if evals >= max_evals {
+                pts[n] = xr;
+                vals[n] = fr;
+                continue;
+            }
+            let xe = along(-2.0, &pts[n]);
+            let fe = f(&xe)?;
+            evals += 1;
+            if fe < fr {
+                pts[n] = xe;
+                vals[n] = fe;
+            } else {
+                pts[n] = xr;
+                vals[n] = fr;
+            }
+            continue;
+        }
+        if fr < vals[n - 1] {
+            pts[n] = xr;
+            vals[n] = fr;
+            continue;
+        }
+        if evals >= max_evals {
+            continue;
+        }
+        // Contraction: outside if the reflection improved on the worst, else inside.
+        let (xc, accept_if) = if fr < vals[n] {
+            (along(-0.5, &pts[n]), fr)
+        } else {
+            (along(0.5, &pts[n]), vals[n])
+        };
+        let fc = f(&xc)?;
+        evals += 1;
+        if fc <= accept_if {
+            pts[n] = xc;
+            vals[n] = fc;
+            continue;
+        }
+        // Shrink towards the best vertex.
+        for i in 1..=n {
+            if evals >= max_evals {
+                break;
+            }
+            let p: Vec<f64> = pts[0]
+                .iter()
+                .zip(&pts[i])
+                .map(|(b, x)| b + 0.5 * (x - b))
+                .collect();
+            vals[i] = f(&p)?;
+            pts[i] = p;
+            evals += 1;
+        }
+    };
+    Ok(NmOutcome {
+        x: pts[0].clone(),
+        evaluations: evals,
+        termination,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nelder_mead_minimizes_a_quadratic() {
+        let mut f = |x: &[f64]| -> Result<f64> {
+            Ok((x[0] - 1.0).powi(2) + 10.0 * (x[1] + 0.5).powi(2) + 3.0)
+        };
+        let out = nelder_mead(&mut f, &[0.0, 0.0], 0.1, 2000, 1e-14).unwrap();
+        assert_eq!(out.termination, SearchTermination::Converged);
+        assert!((out.x[0] - 1.0).abs() < 1e-5 && (out.x[1] + 0.5).abs() < 1e-5);
+        let out = nelder_mead(&mut f, &[0.0, 0.0], 0.1, 20, 1e-14).unwrap();
+        assert_eq!(out.termination, SearchTermination::EvaluationCap);
+        assert!(out.evaluations <= 20);
+    }
+}
