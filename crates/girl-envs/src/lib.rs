@@ -8,6 +8,10 @@
 //! (`settings.md` §3). These are the ground truth that estimators and solvers are tested
 //! against.
 //!
+//! Mountain car ([`MountainCar`], `settings.md` §8): the classic dynamics ([`mountain_car::replay`]),
+//! the stochastic expert ([`MountainCarExpert`]), the 7×7 RBF reward features ([`RbfFeatures`])
+//! and expert demonstrations for a transition budget ([`Demonstrations`]).
+//!
 //! What never belongs here: gradient estimation from data, IRL solvers, experiment drivers,
 //! printing or file I/O. The library never prints or writes files.
 //!
@@ -18,11 +22,16 @@
 mod error;
 mod linalg;
 pub mod lqr;
+pub mod mountain_car;
 
 pub use error::EnvError;
 pub use lqr::{
     Horizon, InitialState, Lqr, LqrBuilder, PAPER_EPSILON, PAPER_GAMMA, PAPER_HORIZON, PAPER_S0,
     RiccatiSolution,
+};
+pub use mountain_car::{
+    Demonstrations, MountainCar, MountainCarExpert, RbfFeatures, StartDistribution,
+    UniformRandomPolicy,
 };
 
 /// Result alias for this crate.
