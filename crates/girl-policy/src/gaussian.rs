@@ -243,6 +243,11 @@ impl GaussianPolicy {
         }
     }
 
+    /// `−½ log det(2πΣ)`, the log-density's constant.
+    pub(crate) fn log_normalizer(&self) -> f64 {
+        self.log_normalizer
+    }
+
     /// The precision `Σ⁻¹`, row-major `m × m`.
     pub fn precision(&self) -> &[f64] {
         &self.precision

@@ -34,6 +34,12 @@
 //! above. The numerical rank of the design is the number of singular values of `R` (or `X`)
 //! above `ε · max(T, d) · σ_max` (ε the f64 machine epsilon).
 //!
+//! The data are read once. The residual cross-products `S = Σ_t w_t r_t r_tᵀ`,
+//! `r_t = a_t − μ_θ(s_t)`, follow from the full triangular factor `F` of `Z` (`ZᵀZ = FᵀF`):
+//! `r_t = Z_t B` with `B = [−Θ; I_m]` (`Θ` the `q × m` coefficients: `θ_{j·q+l}` at `(l, j)`,
+//! or `diag(θ)` for Diagonal), so `S = (F B)ᵀ(F B)`; the residual covariance is `S / Σ_t w_t` and
+//! the log-likelihood `−½ tr(Σ⁻¹ S) − ½ (Σ_t w_t) log det(2πΣ)`.
+//!
 //! # Ridge
 //!
 //! An optional ridge `λ ≥ 0` adds `(λ/2) θᵀ Ω θ` to `ℓ`, with the penalty in the units of the
@@ -116,13 +122,17 @@ pub struct GaussianFit {
     pub converged: bool,
 }
 
-/// `[R C]` of the weighted data, plus sizes.
+/// The triangular factor of the weighted data `Z = [√w ψ | √w a]`, plus sizes.
 struct Reduced {
-    /// `q × q` upper triangular.
+    /// `(q + m) × (q + m)` upper triangular, `ZᵀZ = FᵀF`.
+    full: Mat<f64>,
+    /// `q × q` upper triangular block `R`.
     r: Mat<f64>,
-    /// `q × m`.
+    /// `q × m` block `C`.
     c: Mat<f64>,
     steps: usize,
+    /// `Σ_t w_t`.
+    weight_sum: f64,
 }
 
 impl GaussianMle {
@@ -266,7 +276,7 @@ impl GaussianMle {
             iterations += 1;
             let (theta, rank) = self.solve(&reduced, &sigma)?;
             if !fixed {
-                sigma = self.residual_covariance(data, weights, &theta)?;
+                sigma = self.residual_covariance(&reduced, &theta);
             }
             if !depends_on_sigma {
                 break (theta, rank);
@@ -289,7 +299,10 @@ impl GaussianMle {
         };
         let policy = GaussianPolicy::new(self.mean.clone(), theta, sigma)?;
         let parameter_covariance = self.parameter_covariance(&reduced, &policy)?;
-        let log_likelihood = log_likelihood(&policy, data, weights);
+        let s = self.residual_cross_products(&reduced, policy.params());
+        let precision = policy.precision();
+        let quad: f64 = precision.iter().zip(&s).map(|(p, v)| p * v).sum();
+        let log_likelihood = reduced.weight_sum * policy.log_normalizer() - 0.5 * quad;
         Ok(GaussianFit {
             policy,
             log_likelihood,
@@ -335,10 +348,18 @@ impl GaussianMle {
             }
         }
         let qr = z.qr();
-        let full = qr.thin_R();
-        let r = Mat::from_fn(q, q, |i, j| if j >= i { full[(i, j)] } else { 0.0 });
+        let thin = qr.thin_R();
+        let full = Mat::from_fn(q + m, q + m, |i, j| if j >= i { thin[(i, j)] } else { 0.0 });
+        let r = Mat::from_fn(q, q, |i, j| full[(i, j)]);
         let c = Mat::from_fn(q, m, |i, j| full[(i, q + j)]);
-        Reduced { r, c, steps }
+        let weight_sum = weights.map_or(steps as f64, |w| w.iter().sum());
+        Reduced {
+            full,
+            r,
+            c,
+            steps,
+            weight_sum,
+        }
     }
 
     /// θ̂ for covariance `sigma` and the numerical rank of the design.
@@ -430,38 +451,35 @@ impl GaussianMle {
         }
     }
 
-    /// The residual covariance of θ, restricted as the covariance option asks.
-    fn residual_covariance(
-        &self,
-        data: &Dataset,
-        weights: Option<&[f64]>,
-        theta: &[f64],
-    ) -> Result<Vec<f64>> {
-        let m = self.mean.action_dim();
-        let probe = GaussianPolicy::new(
-            self.mean.clone(),
-            theta.to_vec(),
-            CovarianceFit::fixed_isotropic(m, 1.0).into_fixed(),
-        )?;
-        let n = data.state_dim();
-        let mut cov = vec![0.0; m * m];
-        let mut mu = vec![0.0; m];
-        let mut total = 0.0;
-        for t in 0..data.total_steps() {
-            let w = weights.map_or(1.0, |w| w[t]);
-            probe.mean_action(&data.states()[t * n..(t + 1) * n], &mut mu);
-            let a = &data.actions()[t * m..(t + 1) * m];
-            for i in 0..m {
-                let ri = a[i] - mu[i];
-                for j in 0..=i {
-                    cov[i * m + j] += w * ri * (a[j] - mu[j]);
-                }
+    /// `S = Σ_t w_t r_t r_tᵀ = (F B)ᵀ(F B)` (`m × m`, row-major) for parameters θ.
+    fn residual_cross_products(&self, reduced: &Reduced, theta: &[f64]) -> Vec<f64> {
+        let (q, m) = (self.shared_dim(), self.mean.action_dim());
+        let diagonal = matches!(self.mean, MeanModel::Diagonal { .. });
+        let b = Mat::from_fn(q + m, m, |l, j| {
+            if l >= q {
+                f64::from(u8::from(l - q == j))
+            } else if diagonal {
+                if l == j { -theta[j] } else { 0.0 }
+            } else {
+                -theta[j * q + l]
             }
-            total += w;
+        });
+        let fb = &reduced.full * &b;
+        let s = fb.transpose() * &fb;
+        (0..m * m).map(|e| s[(e / m, e % m)]).collect()
+    }
+
+    /// The residual covariance of θ, `S / Σ_t w_t`, restricted as the covariance option asks.
+    fn residual_covariance(&self, reduced: &Reduced, theta: &[f64]) -> Vec<f64> {
+        let m = self.mean.action_dim();
+        let mut cov = self.residual_cross_products(reduced, theta);
+        for v in &mut cov {
+            *v /= reduced.weight_sum;
         }
+        // Exact symmetry, whatever the rounding of the product.
         for i in 0..m {
-            for j in 0..=i {
-                let v = cov[i * m + j] / total;
+            for j in 0..i {
+                let v = 0.5 * (cov[i * m + j] + cov[j * m + i]);
                 cov[i * m + j] = v;
                 cov[j * m + i] = v;
             }
@@ -482,7 +500,7 @@ impl GaussianMle {
             }
             _ => {}
         }
-        Ok(cov)
+        cov
     }
 
     /// Inverse Hessian of the penalized negative log-likelihood at the final Σ.
@@ -551,25 +569,6 @@ impl CovarianceFit {
             _ => unreachable!("only called on fixed covariances"),
         }
     }
-}
-
-/// `Σ_t w_t log π(a_t|s_t)` over every step of `data` (unit weights when `weights` is `None`).
-pub(crate) fn log_likelihood<P: DifferentiablePolicy + ?Sized>(
-    policy: &P,
-    data: &Dataset,
-    weights: Option<&[f64]>,
-) -> f64 {
-    let (n, m) = (data.state_dim(), data.action_dim());
-    (0..data.total_steps())
-        .map(|t| {
-            let w = weights.map_or(1.0, |w| w[t]);
-            let ll = policy.log_density(
-                &data.states()[t * n..(t + 1) * n],
-                &data.actions()[t * m..(t + 1) * m],
-            );
-            if w == 0.0 { 0.0 } else { w * ll }
-        })
-        .sum()
 }
 
 /// Inverse of a lower-triangular matrix with a positive diagonal, by forward substitution.
