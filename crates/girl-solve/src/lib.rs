@@ -28,6 +28,7 @@ mod general;
 mod girl;
 mod linalg;
 mod lp;
+mod lspi;
 mod pgirl;
 mod preprocess;
 mod qp;
@@ -45,6 +46,11 @@ pub use general::{
 };
 pub use girl::{Girl, GirlDiagnostics, GirlNorm, GirlResult, GirlTermination};
 pub use linalg::RANK_EPS;
+pub use lspi::{
+    DEFAULT_LSPI_MAX_ITERATIONS, DEFAULT_LSPI_RIDGE, DEFAULT_LSPI_WEIGHT_TOLERANCE, GreedyPolicy,
+    LinearStateActionReward, LinearStateReward, Lspi, LspiProblem, LspiResult, LspiTermination,
+    Reward, Transitions,
+};
 pub use pgirl::{
     Branch, NullSpaceSelection, Pgirl, PgirlDiagnostics, PgirlResult, PlaneVariant,
     expert_feature_expectations,
