@@ -68,6 +68,13 @@ pub enum GradientError {
         /// The offending value.
         value: f64,
     },
+    /// The estimate is not finite although every score and reward is: the accumulated sums
+    /// overflowed.
+    #[error(
+        "the estimate overflowed: every score and reward is finite but their accumulated sums \
+         are not"
+    )]
+    Overflow,
     /// A dense linear-algebra routine (the eNAC SVD) did not converge.
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),

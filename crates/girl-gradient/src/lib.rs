@@ -90,9 +90,12 @@ pub struct GradientEstimate {
 /// The formulas are on the [`Estimator`] variants (`settings.md` §3). Errors: `gamma ∉ (0, 1]`
 /// ([`GradientError::InvalidDiscount`]), policy and dataset dimensions disagreeing
 /// ([`GradientError::DimensionMismatch`]), `N < 2` for RB and GB
-/// ([`GradientError::TooFewEpisodes`]), a non-finite score ([`GradientError::NonFinite`]).
-/// For eNAC with singular normal equations the pseudo-inverse is used silently; [`estimate`]
-/// reports it.
+/// ([`GradientError::TooFewEpisodes`]), a non-finite score ([`GradientError::NonFinite`],
+/// naming the first such episode and step), sums that overflow ([`GradientError::Overflow`]).
+/// For eNAC the normal equations are solved through an SVD of their Jacobi-equilibrated form,
+/// singular values below [`ENAC_RELATIVE_TOLERANCE`] relative being dropped (the exact solution
+/// when they are regular, a pseudo-inverse solution when singular — silently here; [`estimate`]
+/// adds a warning).
 pub fn jacobian<P>(estimator: Estimator, data: &Dataset, policy: &P, gamma: f64) -> Result<Mat<f64>>
 where
     P: DifferentiablePolicy + ?Sized,

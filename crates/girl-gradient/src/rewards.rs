@@ -17,6 +17,15 @@ pub trait StepRewards {
     /// Writes the `q` rewards of step `t` of `episode` into `out` (length [`dim`](Self::dim)).
     fn rewards(&self, episode: &Episode<'_>, t: usize, out: &mut [f64]);
 
+    /// The rewards of step `t` as a slice borrowed from the episode, for sources that store them
+    /// there (length [`dim`](Self::dim)); the estimators then skip the copy through
+    /// [`rewards`](Self::rewards). The default, `None`, means "call `rewards`".
+    #[inline]
+    fn lend_rewards<'a>(&self, episode: &Episode<'a>, t: usize) -> Option<&'a [f64]> {
+        let _ = (episode, t);
+        None
+    }
+
     /// Checks, once per estimator call, that this source can produce rewards for `data`'s
     /// episodes (e.g. matching state dimensions). The default accepts any dataset.
     fn check_dataset(&self, data: &Dataset) -> Result<()> {
@@ -33,6 +42,11 @@ impl<T: StepRewards + ?Sized> StepRewards for &T {
     #[inline]
     fn rewards(&self, episode: &Episode<'_>, t: usize, out: &mut [f64]) {
         (**self).rewards(episode, t, out);
+    }
+
+    #[inline]
+    fn lend_rewards<'a>(&self, episode: &Episode<'a>, t: usize) -> Option<&'a [f64]> {
+        (**self).lend_rewards(episode, t)
     }
 
     fn check_dataset(&self, data: &Dataset) -> Result<()> {
@@ -73,6 +87,11 @@ impl StepRewards for DatasetFeatures {
     #[inline]
     fn rewards(&self, episode: &Episode<'_>, t: usize, out: &mut [f64]) {
         out.copy_from_slice(episode.features(t));
+    }
+
+    #[inline]
+    fn lend_rewards<'a>(&self, episode: &Episode<'a>, t: usize) -> Option<&'a [f64]> {
+        Some(episode.features(t))
     }
 
     fn check_dataset(&self, data: &Dataset) -> Result<()> {

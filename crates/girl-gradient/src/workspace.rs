@@ -1,6 +1,12 @@
 //! The estimator kernels and their reusable accumulators.
+//!
+//! Finiteness: the hot loops do not test every score and reward. Non-finite values are absorbing
+//! under the sums and products of every estimator (`NaN` stays `NaN`, `±∞·x` is `±∞` or `NaN`),
+//! so a non-finite score or reward anywhere makes the accumulated result non-finite; only then
+//! is the dataset rescanned, step by step, to name the first offending episode and step.
 
-use faer::{Mat, MatMut};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 use girl_mdp::{Dataset, Episode};
 use girl_policy::DifferentiablePolicy;
 
@@ -11,10 +17,11 @@ use crate::{Estimator, GradientError, GradientEstimate, Quantity, Result, StepRe
 /// gradient hundreds of times on one dataset) allocate nothing once the buffers have grown to
 /// the problem's size.
 ///
-/// Buffers are sized per call: `O(d·q)` for R, RB, G; `O(T_max·d·q)` for GB (per-time-step
-/// baselines); `O((d+1)² + (d+1)·q)` for eNAC; plus the per-episode contributions
-/// (`O(N·d·q)`) in [`Workspace::estimate`]. Nothing is allocated per step or per episode; the
-/// running score `S_t` is updated in place.
+/// Buffers are sized per call: `O(d·q)` for R and RB; a chunk of per-step vectors (about
+/// 256 KiB) for G and GB; `O(T_max·d·q)` for GB's per-time-step baselines;
+/// `O((d+1)² + (d+1)·q)` for eNAC; plus the per-episode contributions (`O(N·d·q)`) in
+/// [`Workspace::estimate`]. Nothing is allocated per step or per episode; the running score
+/// `S_t` is updated in place.
 #[derive(Default)]
 pub struct Workspace {
     /// `γᵗ`, `t < T_max`.
@@ -24,21 +31,26 @@ pub struct Workspace {
     /// `S_t = Σ_{k≤t} g_k` for R/RB/G/GB, `Σ_{k≤t} γᵏ g_k` then `ψ_i` for eNAC (length `d`, or
     /// `d+1` for eNAC).
     running: Vec<f64>,
-    /// Per-step rewards `φ(t)` (length `q`).
+    /// Per-step rewards `φ(t)` when the source does not lend them (length `q`).
     phi: Vec<f64>,
     /// `γᵗ φ(t)` (length `q`).
     discounted: Vec<f64>,
     /// Episode return `R_i = Σ_t γᵗ φ(t)` (length `q`).
     ret: Vec<f64>,
-    /// Main `d × q` accumulator (row-major, `p·q + r`); `(d+1)×(d+1)` normal matrix for eNAC.
+    /// Main `d × q` accumulator and result (row-major, `p·q + r`); `(d+1)×(d+1)` normal matrix
+    /// for eNAC.
     acc: Vec<f64>,
-    /// Second accumulator: `Σ S_p² R_r` (RB), `Σ_i S_{t,p}² γᵗφ_r` per `t` (GB),
-    /// `Σ ψ R_r` (eNAC).
+    /// Second accumulator: `Σ S_p² R_r` (RB), `Σ_t S_t ⊗ γᵗφ_t` column-major (G fast path),
+    /// the per-time-step blocks (GB), `Σ ψ R_r` (eNAC).
     acc2: Vec<f64>,
-    /// `Σ S_p²` (RB) or `Σ_i S_{t,p}²` per `t` (GB).
+    /// `Σ S_p²` (RB) or `Σ_i S_{t,p}²` per `t` (GB with standard errors).
     acc_sq: Vec<f64>,
-    /// `Σ S_p` (RB) or `Σ_i S_{t,p}` per `t` (GB).
+    /// `Σ S_p` (RB) or `Σ_i S_{t,p}` per `t` (GB with standard errors).
     acc_lin: Vec<f64>,
+    /// Left factors of the chunked products (G, GB fast paths).
+    lhs: Vec<f64>,
+    /// Right factors of the chunked products (G, GB fast paths).
+    rhs: Vec<f64>,
     /// Per-episode contributions `c_i` (`N × d × q`), [`Workspace::estimate`] only.
     contrib: Vec<f64>,
     /// Per-episode scores `S⁽ⁱ⁾` (RB) or `ψ_i` and `R_i` (eNAC), [`Workspace::estimate`] only.
@@ -53,49 +65,33 @@ fn zeroed(v: &mut Vec<f64>, len: usize) {
     v.resize(len, 0.0);
 }
 
-/// `x·0 = 0` for finite `x` and NaN otherwise: one branch per slice on the hot path.
-#[inline(always)]
 fn all_finite(v: &[f64]) -> bool {
-    v.iter().fold(0.0, |acc, &x| acc + x * 0.0) == 0.0
+    v.iter().all(|x| x.is_finite())
 }
 
-#[cold]
-#[inline(never)]
-fn non_finite(quantity: Quantity, v: &[f64], episode: usize, step: usize) -> GradientError {
-    let component = v.iter().position(|x| !x.is_finite()).unwrap_or(0);
-    GradientError::NonFinite {
-        quantity,
-        episode,
-        step,
-        component,
-        value: v[component],
-    }
-}
-
-/// Score and rewards of step `t`, both checked finite.
+/// Score of step `t` into `score`; the step's rewards, lent by the source or written into
+/// `phi`.
 #[inline(always)]
-fn observe<P, W>(
+fn observe<'a: 'p, 'p, P, W>(
     policy: &P,
     rewards: &W,
-    ep: &Episode<'_>,
-    episode: usize,
+    ep: &Episode<'a>,
     t: usize,
     score: &mut [f64],
-    phi: &mut [f64],
-) -> Result<()>
+    phi: &'p mut [f64],
+) -> &'p [f64]
 where
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
 {
     policy.score(ep.state(t), ep.action(t), score);
-    rewards.rewards(ep, t, phi);
-    if !all_finite(score) {
-        return Err(non_finite(Quantity::Score, score, episode, t));
+    match rewards.lend_rewards(ep, t) {
+        Some(lent) => lent,
+        None => {
+            rewards.rewards(ep, t, phi);
+            phi
+        }
     }
-    if !all_finite(phi) {
-        return Err(non_finite(Quantity::Reward, phi, episode, t));
-    }
-    Ok(())
 }
 
 /// `target[p·q + r] += a_p b_r`.
@@ -109,12 +105,35 @@ fn add_outer(target: &mut [f64], a: &[f64], b: &[f64]) {
     }
 }
 
+/// `dst (a × b, column-major) += U Vᵀ` with `U` the first `k` columns of `lhs` (`a × k`,
+/// column-major) and `V` those of `rhs` (`b × k`).
+fn add_products(dst: &mut [f64], lhs: &[f64], rhs: &[f64], a: usize, b: usize, k: usize) {
+    if k == 0 {
+        return;
+    }
+    let u = MatRef::from_column_major_slice(&lhs[..k * a], a, k);
+    let v = MatRef::from_column_major_slice(&rhs[..k * b], b, k);
+    let dst = MatMut::from_column_major_slice_mut(&mut dst[..a * b], a, b);
+    matmul(dst, Accum::Add, u, v.transpose(), 1.0, Par::Seq);
+}
+
+/// Per-step vectors buffered before one matrix product: about 256 KiB.
+const CHUNK_VALUES: usize = 32_768;
+
 /// Problem dimensions of one call.
 #[derive(Clone, Copy)]
 struct Dims {
     n: usize,
     d: usize,
     q: usize,
+}
+
+/// The arguments of one call, validated.
+struct Ctx<'a, P: ?Sized, W: ?Sized> {
+    data: &'a Dataset,
+    policy: &'a P,
+    rewards: &'a W,
+    dims: Dims,
 }
 
 /// Checks the arguments shared by every entry point and returns the dimensions.
@@ -161,6 +180,57 @@ where
     })
 }
 
+/// Rescans every step for the first non-finite score or reward (called only when a result is
+/// not finite); [`GradientError::Overflow`] if every input is finite.
+#[cold]
+#[inline(never)]
+fn locate_non_finite<P, W>(ctx: &Ctx<'_, P, W>) -> GradientError
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let mut score = vec![0.0; ctx.dims.d];
+    let mut phi = vec![0.0; ctx.dims.q];
+    for (episode, ep) in ctx.data.episodes().enumerate() {
+        for step in 0..ep.len() {
+            ctx.policy
+                .score(ep.state(step), ep.action(step), &mut score);
+            let rewards = match ctx.rewards.lend_rewards(&ep, step) {
+                Some(lent) => lent,
+                None => {
+                    ctx.rewards.rewards(&ep, step, &mut phi);
+                    &phi[..]
+                }
+            };
+            for (quantity, values) in [(Quantity::Score, &score[..]), (Quantity::Reward, rewards)] {
+                if let Some(component) = values.iter().position(|v| !v.is_finite()) {
+                    return GradientError::NonFinite {
+                        quantity,
+                        episode,
+                        step,
+                        component,
+                        value: values[component],
+                    };
+                }
+            }
+        }
+    }
+    GradientError::Overflow
+}
+
+/// `Ok` if every slice is finite, else the located non-finite input.
+fn ensure_finite<P, W>(ctx: &Ctx<'_, P, W>, results: &[&[f64]]) -> Result<()>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    if results.iter().all(|v| all_finite(v)) {
+        Ok(())
+    } else {
+        Err(locate_non_finite(ctx))
+    }
+}
+
 impl Workspace {
     /// An empty workspace; buffers grow on first use.
     pub fn new() -> Self {
@@ -185,7 +255,8 @@ impl Workspace {
     /// `q = rewards.dim()`), allocating nothing once the workspace has grown to the problem's
     /// size (eNAC's first call at a given `d` sets up its SVD storage).
     ///
-    /// Same estimate as [`jacobian_with_rewards`](crate::jacobian_with_rewards).
+    /// Same estimate as [`jacobian_with_rewards`](crate::jacobian_with_rewards), same errors,
+    /// plus [`GradientError::DimensionMismatch`] when `out` has the wrong shape.
     pub fn jacobian_into<P, W>(
         &mut self,
         estimator: Estimator,
@@ -224,8 +295,8 @@ impl Workspace {
         match estimator {
             Estimator::Reinforce => self.reinforce(&ctx, false)?,
             Estimator::ReinforceBaseline => self.reinforce_baseline(&ctx, false)?,
-            Estimator::Gpomdp => self.gpomdp(&ctx, false)?,
-            Estimator::GpomdpBaseline => self.gpomdp_baseline(&ctx, false)?,
+            Estimator::Gpomdp => self.gpomdp_fast(&ctx)?,
+            Estimator::GpomdpBaseline => self.gpomdp_baseline_fast(&ctx)?,
             Estimator::Enac => {
                 self.enac_pass(&ctx, false)?;
                 self.enac_solve(dims)?;
@@ -284,11 +355,39 @@ impl Workspace {
         match estimator {
             Estimator::Reinforce => self.reinforce(&ctx, true)?,
             Estimator::ReinforceBaseline => self.reinforce_baseline(&ctx, true)?,
-            Estimator::Gpomdp => self.gpomdp(&ctx, true)?,
-            Estimator::GpomdpBaseline => self.gpomdp_baseline(&ctx, true)?,
+            Estimator::Gpomdp => self.gpomdp_contributions(&ctx)?,
+            Estimator::GpomdpBaseline => self.gpomdp_baseline_contributions(&ctx)?,
             Estimator::Enac => return self.enac_estimate(&ctx),
         }
         Ok(self.summarize_contributions(estimator, dims))
+    }
+
+    /// Undiscounted episode score `S⁽ⁱ⁾` into `running` and discounted return `R_i` into `ret`.
+    #[inline(always)]
+    fn episode_score_and_return<P, W>(&mut self, ctx: &Ctx<'_, P, W>, i: usize)
+    where
+        P: DifferentiablePolicy + ?Sized,
+        W: StepRewards + ?Sized,
+    {
+        let ep = ctx.data.episode(i);
+        self.running.fill(0.0);
+        self.ret.fill(0.0);
+        for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
+            let phi = observe(
+                ctx.policy,
+                ctx.rewards,
+                &ep,
+                t,
+                &mut self.score,
+                &mut self.phi,
+            );
+            for (s, &g) in self.running.iter_mut().zip(&self.score) {
+                *s += g;
+            }
+            for (x, &f) in self.ret.iter_mut().zip(phi) {
+                *x += w * f;
+            }
+        }
     }
 
     /// R: `c_i = S⁽ⁱ⁾ R_iᵀ`. Fast path: `acc = (1/N) Σ_i c_i`; `store`: `contrib[i] = c_i`.
@@ -305,7 +404,7 @@ impl Workspace {
             zeroed(&mut self.contrib, n * dq);
         }
         for i in 0..n {
-            self.episode_score_and_return(ctx, i)?;
+            self.episode_score_and_return(ctx, i);
             let target = if store {
                 &mut self.contrib[i * dq..(i + 1) * dq]
             } else {
@@ -314,7 +413,10 @@ impl Workspace {
             add_outer(target, &self.running, &self.ret);
         }
         scale(&mut self.acc, 1.0 / n as f64);
-        Ok(())
+        ensure_finite(
+            ctx,
+            &[&self.acc, &self.contrib[..if store { n * dq } else { 0 }]],
+        )
     }
 
     /// RB: accumulates `Σ S_p R_r`, `Σ S_p² R_r`, `Σ S_p²`, `Σ S_p`, then
@@ -336,7 +438,7 @@ impl Workspace {
             zeroed(&mut self.per_episode, n * d);
         }
         for i in 0..n {
-            self.episode_score_and_return(ctx, i)?;
+            self.episode_score_and_return(ctx, i);
             for (p, &s) in self.running.iter().enumerate() {
                 let s2 = s * s;
                 self.acc_sq[p] += s2;
@@ -357,6 +459,7 @@ impl Workspace {
                 self.per_episode[i * d..(i + 1) * d].copy_from_slice(&self.running);
             }
         }
+        ensure_finite(ctx, &[&self.acc, &self.acc_sq])?;
         // acc2 ← b_{p,r}.
         for p in 0..d {
             let denom = self.acc_sq[p];
@@ -374,6 +477,7 @@ impl Workspace {
                     }
                 }
             }
+            ensure_finite(ctx, &[&self.contrib])
         } else {
             let inv_n = 1.0 / n as f64;
             for p in 0..d {
@@ -382,57 +486,192 @@ impl Workspace {
                     self.acc[k] = (self.acc[k] - self.acc2[k] * self.acc_lin[p]) * inv_n;
                 }
             }
+            ensure_finite(ctx, &[&self.acc])
         }
-        Ok(())
     }
 
-    /// G: `c_i = Σ_t S_t (γᵗ φ_t)ᵀ`.
-    fn gpomdp<P, W>(&mut self, ctx: &Ctx<'_, P, W>, store: bool) -> Result<()>
+    /// G fast path: `X = Σ_i Σ_t S_t (γᵗφ_t)ᵀ` as chunked matrix products `X += U Vᵀ`, the
+    /// columns of `U` (`d × chunk`) and `V` (`q × chunk`) being `S_t` and `γᵗφ_t` of
+    /// consecutive steps (across episodes); then `ĝ = X / N`.
+    fn gpomdp_fast<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<()>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        W: StepRewards + ?Sized,
+    {
+        let Dims { n, d, q } = ctx.dims;
+        let chunk = (CHUNK_VALUES / (d + q).max(1)).clamp(64, 4096);
+        zeroed(&mut self.acc2, d * q);
+        zeroed(&mut self.lhs, chunk * d);
+        zeroed(&mut self.rhs, chunk * q);
+        zeroed(&mut self.running, d);
+        let mut filled = 0;
+        for i in 0..n {
+            let ep = ctx.data.episode(i);
+            self.running.fill(0.0);
+            for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
+                let phi = observe(
+                    ctx.policy,
+                    ctx.rewards,
+                    &ep,
+                    t,
+                    &mut self.score,
+                    &mut self.phi,
+                );
+                let u = &mut self.lhs[filled * d..(filled + 1) * d];
+                for ((s, us), &g) in self.running.iter_mut().zip(u).zip(&self.score) {
+                    *s += g;
+                    *us = *s;
+                }
+                for (v, &f) in self.rhs[filled * q..(filled + 1) * q].iter_mut().zip(phi) {
+                    *v = w * f;
+                }
+                filled += 1;
+                if filled == chunk {
+                    add_products(&mut self.acc2, &self.lhs, &self.rhs, d, q, filled);
+                    filled = 0;
+                }
+            }
+        }
+        add_products(&mut self.acc2, &self.lhs, &self.rhs, d, q, filled);
+        // acc2 (column-major d × q) → acc (row-major), divided by N.
+        zeroed(&mut self.acc, d * q);
+        let inv_n = 1.0 / n as f64;
+        for p in 0..d {
+            for r in 0..q {
+                self.acc[p * q + r] = self.acc2[r * d + p] * inv_n;
+            }
+        }
+        ensure_finite(ctx, &[&self.acc])
+    }
+
+    /// G with per-episode contributions: `contrib[i] = Σ_t S_t (γᵗφ_t)ᵀ`.
+    fn gpomdp_contributions<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<()>
     where
         P: DifferentiablePolicy + ?Sized,
         W: StepRewards + ?Sized,
     {
         let Dims { n, d, q } = ctx.dims;
         let dq = d * q;
-        zeroed(&mut self.acc, dq);
         zeroed(&mut self.running, d);
-        if store {
-            zeroed(&mut self.contrib, n * dq);
-        }
+        zeroed(&mut self.contrib, n * dq);
         for i in 0..n {
             let ep = ctx.data.episode(i);
             self.running.fill(0.0);
-            let target = if store {
-                &mut self.contrib[i * dq..(i + 1) * dq]
-            } else {
-                &mut self.acc[..]
-            };
+            let target = &mut self.contrib[i * dq..(i + 1) * dq];
             for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
-                observe(
+                let phi = observe(
                     ctx.policy,
                     ctx.rewards,
                     &ep,
-                    i,
                     t,
                     &mut self.score,
                     &mut self.phi,
-                )?;
+                );
                 for (s, &g) in self.running.iter_mut().zip(&self.score) {
                     *s += g;
                 }
-                for (x, &f) in self.discounted.iter_mut().zip(&self.phi) {
+                for (x, &f) in self.discounted.iter_mut().zip(phi) {
                     *x = w * f;
                 }
                 add_outer(target, &self.running, &self.discounted);
             }
         }
-        scale(&mut self.acc, 1.0 / n as f64);
-        Ok(())
+        ensure_finite(ctx, &[&self.contrib])
     }
 
-    /// GB: per step `X += S_t ⊗ γᵗφ_t`, `Y_t += S_t² ⊗ γᵗφ_t`, `Z_t += S_t²`, `W_t += S_t`
-    /// (componentwise squares); then `b_t = Y_t / Z_t` and `ĝ = (X − Σ_t b_t ∘ W_t) / N`.
-    fn gpomdp_baseline<P, W>(&mut self, ctx: &Ctx<'_, P, W>, store: bool) -> Result<()>
+    /// GB fast path, as small matrix products. Per time step `t` a `2d × (q+1)` block
+    /// (column-major) `block_t = Σ_i [S_t ; S_t²] [γᵗφ_t ; 1]ᵀ` holds, column `r < q`,
+    /// `[X_t[·,r] ; Y_t[·,r]]` with `X_t = Σ_i S_t ⊗ γᵗφ_t` and `Y_t = Σ_i S_t² ⊗ γᵗφ_t`
+    /// (componentwise squares), and, column `q`, `[W_t ; Z_t]` with `W_t = Σ_i S_t`,
+    /// `Z_t = Σ_i S_t²`. Episodes are processed in chunks: the per-step vectors of a chunk are
+    /// written to two buffers, then `block_t += U_t V_tᵀ` by one faer product per `t`
+    /// (`U_t`: `2d × chunk`, `V_t`: `(q+1) × chunk`, zero columns for episodes shorter than
+    /// `t + 1`). Finally `ĝ_{p,r} = (1/N) Σ_t (X_t − (Y_t / Z_t) W_t)_{p,r}`.
+    fn gpomdp_baseline_fast<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<()>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        W: StepRewards + ?Sized,
+    {
+        let Dims { n, d, q } = ctx.dims;
+        let (wu, wv, t_max) = (2 * d, q + 1, self.gamma_pow.len());
+        let chunk = (CHUNK_VALUES / (t_max * (wu + wv)).max(1))
+            .clamp(8, 256)
+            .min(n);
+        let block = wu * wv;
+        zeroed(&mut self.acc2, t_max * block);
+        zeroed(&mut self.lhs, t_max * chunk * wu);
+        zeroed(&mut self.rhs, t_max * chunk * wv);
+        zeroed(&mut self.running, d);
+        for first in (0..n).step_by(chunk) {
+            let len = chunk.min(n - first);
+            for b in 0..len {
+                let ep = ctx.data.episode(first + b);
+                self.running.fill(0.0);
+                for (t, &w) in self.gamma_pow.iter().enumerate() {
+                    let at = t * chunk + b;
+                    let u = &mut self.lhs[at * wu..(at + 1) * wu];
+                    let v = &mut self.rhs[at * wv..(at + 1) * wv];
+                    if t >= ep.len() {
+                        u.fill(0.0);
+                        v.fill(0.0);
+                        continue;
+                    }
+                    let phi = observe(
+                        ctx.policy,
+                        ctx.rewards,
+                        &ep,
+                        t,
+                        &mut self.score,
+                        &mut self.phi,
+                    );
+                    let (u_s, u_s2) = u.split_at_mut(d);
+                    let per_component = self.running.iter_mut().zip(u_s).zip(u_s2);
+                    for (((s, us), us2), &g) in per_component.zip(&self.score) {
+                        *s += g;
+                        *us = *s;
+                        *us2 = *s * *s;
+                    }
+                    for (c, &f) in v.iter_mut().zip(phi) {
+                        *c = w * f;
+                    }
+                    v[q] = 1.0;
+                }
+            }
+            for t in 0..t_max {
+                add_products(
+                    &mut self.acc2[t * block..(t + 1) * block],
+                    &self.lhs[t * chunk * wu..(t + 1) * chunk * wu],
+                    &self.rhs[t * chunk * wv..(t + 1) * chunk * wv],
+                    wu,
+                    wv,
+                    len,
+                );
+            }
+        }
+        zeroed(&mut self.acc, d * q);
+        for block_t in self.acc2.chunks_exact(block) {
+            let (cols, last) = block_t.split_at(q * wu);
+            let (lin, sq) = last.split_at(d);
+            for (r, col) in cols.chunks_exact(wu).enumerate() {
+                let (x, y) = col.split_at(d);
+                for p in 0..d {
+                    let baseline_term = if sq[p] > 0.0 {
+                        y[p] / sq[p] * lin[p]
+                    } else {
+                        0.0
+                    };
+                    self.acc[p * q + r] += x[p] - baseline_term;
+                }
+            }
+        }
+        scale(&mut self.acc, 1.0 / n as f64);
+        ensure_finite(ctx, &[&self.acc, &self.acc2])
+    }
+
+    /// GB with per-episode contributions. First pass: per step `c_i += S_t ⊗ γᵗφ_t`,
+    /// `Y_t += S_t² ⊗ γᵗφ_t`, `Z_t += S_t²`; then `b_t = Y_t / Z_t` and a second pass
+    /// (running scores recomputed) `c_i −= Σ_t S_t ∘ b_t`.
+    fn gpomdp_baseline_contributions<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<()>
     where
         P: DifferentiablePolicy + ?Sized,
         W: StepRewards + ?Sized,
@@ -440,63 +679,52 @@ impl Workspace {
         let Dims { n, d, q } = ctx.dims;
         let dq = d * q;
         let t_max = self.gamma_pow.len();
-        zeroed(&mut self.acc, dq);
         zeroed(&mut self.acc2, t_max * dq);
         zeroed(&mut self.acc_sq, t_max * d);
-        zeroed(&mut self.acc_lin, t_max * d);
         zeroed(&mut self.running, d);
-        if store {
-            zeroed(&mut self.contrib, n * dq);
-        }
+        zeroed(&mut self.contrib, n * dq);
         for i in 0..n {
             let ep = ctx.data.episode(i);
             self.running.fill(0.0);
-            let x = if store {
-                &mut self.contrib[i * dq..(i + 1) * dq]
-            } else {
-                &mut self.acc[..]
-            };
+            let x = &mut self.contrib[i * dq..(i + 1) * dq];
             let per_step = self
                 .gamma_pow
                 .iter()
                 .zip(self.acc2.chunks_exact_mut(dq))
                 .zip(self.acc_sq.chunks_exact_mut(d))
-                .zip(self.acc_lin.chunks_exact_mut(d))
                 .take(ep.len());
-            for (t, (((&w, y), z), lin)) in per_step.enumerate() {
-                observe(
+            for (t, ((&w, y), z)) in per_step.enumerate() {
+                let phi = observe(
                     ctx.policy,
                     ctx.rewards,
                     &ep,
-                    i,
                     t,
                     &mut self.score,
                     &mut self.phi,
-                )?;
+                );
                 for (s, &g) in self.running.iter_mut().zip(&self.score) {
                     *s += g;
                 }
-                for (v, &f) in self.discounted.iter_mut().zip(&self.phi) {
+                for (v, &f) in self.discounted.iter_mut().zip(phi) {
                     *v = w * f;
                 }
                 let rows = x
                     .chunks_exact_mut(q)
                     .zip(y.chunks_exact_mut(q))
-                    .zip(z.iter_mut().zip(lin.iter_mut()))
+                    .zip(z.iter_mut())
                     .zip(&self.running);
-                for (((x_row, y_row), (z, lin)), &s) in rows {
+                for (((x_row, y_row), z), &s) in rows {
                     let s2 = s * s;
                     *z += s2;
-                    *lin += s;
-                    for ((xv, yv), &f) in
-                        x_row.iter_mut().zip(y_row.iter_mut()).zip(&self.discounted)
-                    {
+                    let pairs = x_row.iter_mut().zip(y_row.iter_mut());
+                    for ((xv, yv), &f) in pairs.zip(&self.discounted) {
                         *xv += s * f;
                         *yv += s2 * f;
                     }
                 }
             }
         }
+        ensure_finite(ctx, &[&self.contrib, &self.acc_sq])?;
         // acc2 ← b_{t,p,r}.
         for (b_t, z_t) in self
             .acc2
@@ -509,73 +737,27 @@ impl Workspace {
                 }
             }
         }
-        if store {
-            // Second pass: c_i −= Σ_t S_t⁽ⁱ⁾ ∘ b_t (scores recomputed, already checked finite).
-            for i in 0..n {
-                let ep = ctx.data.episode(i);
-                self.running.fill(0.0);
-                let c = &mut self.contrib[i * dq..(i + 1) * dq];
-                for (t, b_t) in self.acc2.chunks_exact(dq).take(ep.len()).enumerate() {
-                    ctx.policy.score(ep.state(t), ep.action(t), &mut self.score);
-                    for (s, &g) in self.running.iter_mut().zip(&self.score) {
-                        *s += g;
-                    }
-                    for ((c_row, b_row), &s) in c
-                        .chunks_exact_mut(q)
-                        .zip(b_t.chunks_exact(q))
-                        .zip(&self.running)
-                    {
-                        for (cv, &b) in c_row.iter_mut().zip(b_row) {
-                            *cv -= s * b;
-                        }
-                    }
+        for i in 0..n {
+            let ep = ctx.data.episode(i);
+            self.running.fill(0.0);
+            let c = &mut self.contrib[i * dq..(i + 1) * dq];
+            for (t, b_t) in self.acc2.chunks_exact(dq).take(ep.len()).enumerate() {
+                ctx.policy.score(ep.state(t), ep.action(t), &mut self.score);
+                for (s, &g) in self.running.iter_mut().zip(&self.score) {
+                    *s += g;
                 }
-            }
-        } else {
-            for (b_t, lin_t) in self.acc2.chunks_exact(dq).zip(self.acc_lin.chunks_exact(d)) {
-                for ((x_row, b_row), &lin) in self
-                    .acc
+                let rows = c
                     .chunks_exact_mut(q)
                     .zip(b_t.chunks_exact(q))
-                    .zip(lin_t)
-                {
-                    for (x, &b) in x_row.iter_mut().zip(b_row) {
-                        *x -= b * lin;
+                    .zip(&self.running);
+                for ((c_row, b_row), &s) in rows {
+                    for (cv, &b) in c_row.iter_mut().zip(b_row) {
+                        *cv -= s * b;
                     }
                 }
             }
-            scale(&mut self.acc, 1.0 / n as f64);
         }
-        Ok(())
-    }
-
-    /// Undiscounted episode score `S⁽ⁱ⁾` into `running` and discounted return `R_i` into `ret`.
-    fn episode_score_and_return<P, W>(&mut self, ctx: &Ctx<'_, P, W>, i: usize) -> Result<()>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let ep = ctx.data.episode(i);
-        self.running.fill(0.0);
-        self.ret.fill(0.0);
-        for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
-            observe(
-                ctx.policy,
-                ctx.rewards,
-                &ep,
-                i,
-                t,
-                &mut self.score,
-                &mut self.phi,
-            )?;
-            for (s, &g) in self.running.iter_mut().zip(&self.score) {
-                *s += g;
-            }
-            for (x, &f) in self.ret.iter_mut().zip(&self.phi) {
-                *x += w * f;
-            }
-        }
-        Ok(())
+        ensure_finite(ctx, &[&self.contrib])
     }
 
     /// eNAC pass: `acc = Σ ψψᵀ` (`(d+1)²`), `acc2 = Σ ψ R_iᵀ` (`(d+1) × q`); with `store`,
@@ -598,19 +780,18 @@ impl Workspace {
             self.running.fill(0.0);
             self.ret.fill(0.0);
             for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
-                observe(
+                let phi = observe(
                     ctx.policy,
                     ctx.rewards,
                     &ep,
-                    i,
                     t,
                     &mut self.score,
                     &mut self.phi,
-                )?;
+                );
                 for (s, &g) in self.running.iter_mut().zip(&self.score) {
                     *s += w * g;
                 }
-                for (x, &f) in self.ret.iter_mut().zip(&self.phi) {
+                for (x, &f) in self.ret.iter_mut().zip(phi) {
                     *x += w * f;
                 }
             }
@@ -623,7 +804,8 @@ impl Workspace {
                 slot[k..].copy_from_slice(&self.ret);
             }
         }
-        Ok(())
+        // Before the SVD, which must never see a non-finite matrix.
+        ensure_finite(ctx, &[&self.acc, &self.acc2])
     }
 
     /// Solves the eNAC normal equations: `acc2 ← x = G · acc2` (`(d+1) × q`) and `acc` ← its
@@ -647,6 +829,9 @@ impl Workspace {
         self.acc2.clear();
         self.acc2.extend_from_slice(&self.acc);
         self.acc.truncate(d * q);
+        if !all_finite(&self.acc) {
+            return Err(GradientError::Overflow);
+        }
         Ok(rank)
     }
 
@@ -770,12 +955,4 @@ fn scale(v: &mut [f64], factor: f64) {
     for x in v {
         *x *= factor;
     }
-}
-
-/// The arguments of one call, validated.
-struct Ctx<'a, P: ?Sized, W: ?Sized> {
-    data: &'a Dataset,
-    policy: &'a P,
-    rewards: &'a W,
-    dims: Dims,
 }

@@ -69,8 +69,11 @@ fn random_problem(
 // Textbook implementation: every quantity recomputed from scratch, per episode, with `powi`.
 // ---------------------------------------------------------------------------------------------
 
+/// Per step of one episode: scores `g_t` and features `φ(t)`.
+type EpisodeSteps = (Vec<Vec<f64>>, Vec<Vec<f64>>);
+
 /// Scores `g_t` and features `φ(t)` of every step of every episode.
-fn steps(data: &Dataset, policy: &GaussianPolicy) -> Vec<(Vec<Vec<f64>>, Vec<Vec<f64>>)> {
+fn steps(data: &Dataset, policy: &GaussianPolicy) -> Vec<EpisodeSteps> {
     (0..data.n_episodes())
         .map(|i| {
             let e = data.episode(i);
@@ -740,4 +743,64 @@ fn errors_are_send_sync() {
     fn assert_send_sync<T: Send + Sync + std::error::Error + 'static>() {}
     assert_send_sync::<GradientError>();
     assert_send_sync::<girl_gradient::ParseEstimatorError>();
+}
+
+#[test]
+fn many_chunks_of_long_variable_length_episodes_match_the_textbook() {
+    // 600 episodes of 1..=40 steps: the G and GB fast paths buffer several chunks of steps
+    // and episodes (the last one partial); estimate() takes the per-episode route.
+    let (data, policy) = random_problem(31, 2, 1, 2, 600, 40, false);
+    let gamma = 0.97;
+    let mut ws = Workspace::new();
+    for estimator in Estimator::ALL {
+        let expected = textbook_jacobian(estimator, &data, &policy, gamma);
+        let fast = ws
+            .jacobian(
+                estimator,
+                &data,
+                &policy,
+                gamma,
+                &DatasetFeatures::of(&data),
+            )
+            .unwrap();
+        let full = ws
+            .estimate(
+                estimator,
+                &data,
+                &policy,
+                gamma,
+                &DatasetFeatures::of(&data),
+            )
+            .unwrap();
+        let tol = if estimator == Estimator::Enac {
+            1e-9
+        } else {
+            1e-11
+        };
+        assert_close(&fast, &expected, tol, 1e-12, estimator.long_name());
+        assert_close(&full.jacobian, &fast, 1e-11, 1e-12, "estimate vs jacobian");
+    }
+}
+
+#[test]
+fn overflowing_sums_of_finite_scores_are_reported() {
+    // Each score is s (a − θ s) = 1e308 (finite); their sum over two steps is not.
+    let mut b = DatasetBuilder::new(1, 1, 1);
+    for _ in 0..2 {
+        for _ in 0..2 {
+            b.push_step(&[1e154], &[1e154], &[1.0]).unwrap();
+        }
+        b.end_episode(false).unwrap();
+    }
+    let data = b.build().unwrap();
+    let policy = GaussianPolicy::isotropic(MeanModel::Diagonal { dim: 1 }, vec![0.0], 1.0).unwrap();
+    for estimator in Estimator::ALL {
+        let err = jacobian(estimator, &data, &policy, 1.0).unwrap_err();
+        assert_eq!(err, GradientError::Overflow, "{estimator}");
+        assert!(err.to_string().contains("overflowed"));
+        assert_eq!(
+            estimate(estimator, &data, &policy, 1.0).unwrap_err(),
+            GradientError::Overflow
+        );
+    }
 }
