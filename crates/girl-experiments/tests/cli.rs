@@ -159,6 +159,38 @@ fn simulate_then_fit_recovers_the_weights() {
         assert!(rec["error_bound"]["bound_l2"].as_f64().is_some());
         assert!(rec["version"].is_string());
     }
+    // Paper-faithful GIRL (re-estimating the gradient per evaluation) agrees with fast GIRL on a
+    // linear reward when it converged before its cap (settings.md §5: 1e-6 in L∞).
+    let fit = |mode: &str| {
+        stdout_json(&girl(&[
+            "fit",
+            "--demos",
+            demos.to_str().unwrap(),
+            "--policy",
+            policy.to_str().unwrap(),
+            "--estimator",
+            "gb",
+            "--solver",
+            "girl",
+            "--girl-mode",
+            mode,
+            "--json",
+        ]))
+    };
+    let (fast, slow) = (fit("fast"), fit("reestimate"));
+    assert_eq!(
+        slow["diagnostics"]["cap_hit"], false,
+        "{}",
+        slow["diagnostics"]
+    );
+    assert!(slow["diagnostics"]["evaluations"].as_u64().unwrap() <= 500);
+    for i in 0..2 {
+        let (a, b) = (
+            fast["weights"][i].as_f64().unwrap(),
+            slow["weights"][i].as_f64().unwrap(),
+        );
+        assert!((a - b).abs() < 1e-6, "fast {a} vs reestimate {b}");
+    }
     let jac = stdout_json(&girl(&[
         "jacobian",
         "--demos",

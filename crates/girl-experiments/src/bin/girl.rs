@@ -546,16 +546,20 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
         "pgirl" | "girl" => a.solver.as_str(),
         other => return Err(format!("unknown solver '{other}' (expected pgirl or girl)")),
     };
-    match a.girl_mode.as_str() {
-        "fast" => {}
-        "reestimate" => {
-            return Err("--girl-mode reestimate is not available yet".into());
-        }
+    let reestimate = match a.girl_mode.as_str() {
+        "fast" => false,
+        "reestimate" => true,
         other => {
             return Err(format!(
                 "unknown --girl-mode '{other}' (expected fast or reestimate)"
             ));
         }
+    };
+    if reestimate && solver != "girl" {
+        return Err("--girl-mode reestimate needs --solver girl".into());
+    }
+    if a.max_evals == 0 {
+        return Err("--max-evals must be at least 1".into());
     }
     if !(a.delta > 0.0 && a.delta < 1.0) {
         return Err(format!("--delta must be in (0, 1), got {}", a.delta));
@@ -598,12 +602,30 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
             "rank_limited_by_episodes": d.rank_limited_by_episodes,
         });
         (r.weights.clone(), diag, d.kept.clone())
+    } else if reestimate {
+        let r = girl_solve::GeneralGirl::new(estimator, a.gamma)
+            .max_evaluations(a.max_evals)
+            .solve(&data, &policy, &girl_solve::LinearReward::of(&data))
+            .map_err(|e| e.to_string())?;
+        let d = &r.diagnostics;
+        let diag = json!({
+            "mode": "reestimate",
+            "objective": r.objective,
+            "evaluations": d.evaluations,
+            "cap_hit": d.cap_hit,
+            "max_evals": a.max_evals,
+            "termination": format!("{:?}", d.termination),
+            "gradient": r.gradient,
+        });
+        let all: Vec<usize> = (0..data.feature_dim()).collect();
+        (r.weights.clone(), diag, all)
     } else {
         let r = girl_solve::Girl::new()
             .solve_with_data(&est.jacobian, &data)
             .map_err(|e| e.to_string())?;
         let d = &r.diagnostics;
         let diag = json!({
+            "mode": "fast",
             "kept": d.kept,
             "dropped": dropped_json(&d.dropped),
             "objective": r.objective,
