@@ -22,6 +22,7 @@
 //! as its default. Weights are always returned on the simplex `Δ^{q−1}` in the caller's
 //! feature numbering, dropped features at 0.
 
+pub mod baselines;
 mod bound;
 mod error;
 mod general;
@@ -35,6 +36,10 @@ mod qp;
 pub mod simplex;
 mod sparsest;
 
+pub use baselines::{
+    ClassifierFit, Csi, CsiFit, LargeMarginClassifier, ReirlFit, RelativeEntropyIrl, Scirl,
+    ScirlFit, discounted_feature_counts,
+};
 pub use bound::{
     AFFINE_RANK_TOL, DEFAULT_CONFIDENCE_DELTA, ErrorBound, Inradius, data_driven_epsilon,
     error_bound, inradius, theorem2_bound,

@@ -6,7 +6,11 @@ mod chain;
 use chain::Chain;
 use girl_solve::{Lspi, LspiTermination, Transitions};
 
-const CHAIN: Chain = Chain { n: 8, gamma: 0.9 };
+const CHAIN: Chain = Chain {
+    n: 8,
+    gamma: 0.9,
+    terminal_goal: true,
+};
 
 fn q_of(weights: &[f64], x: usize, a: usize) -> f64 {
     weights[a * CHAIN.n + x]

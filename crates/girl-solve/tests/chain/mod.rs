@@ -1,6 +1,7 @@
 //! A deterministic chain MDP with known optimal policies, shared by the LSPI and baseline
 //! tests: states `0..N` (stored as `[x]`), actions 0 = left, 1 = stay, 2 = right (clipped at
-//! the ends), the last state an absorbing, terminal goal.
+//! the ends); with `terminal_goal` the last state is an absorbing, terminal goal, otherwise
+//! nothing is terminal.
 
 #![allow(dead_code)]
 
@@ -35,6 +36,7 @@ impl StateBasis for OneHot {
 pub struct Chain {
     pub n: usize,
     pub gamma: f64,
+    pub terminal_goal: bool,
 }
 
 impl Chain {
@@ -42,6 +44,19 @@ impl Chain {
 
     pub fn goal(&self) -> usize {
         self.n - 1
+    }
+
+    /// States that are not absorbing.
+    pub fn live_states(&self) -> usize {
+        if self.terminal_goal {
+            self.n - 1
+        } else {
+            self.n
+        }
+    }
+
+    fn is_terminal(&self, s: usize) -> bool {
+        self.terminal_goal && s == self.goal()
     }
 
     pub fn step(&self, s: usize, a: usize) -> usize {
@@ -62,13 +77,13 @@ impl Chain {
     /// Every (non-goal state, action) pair once.
     pub fn all_pairs(&self) -> Transitions {
         let (mut s, mut a, mut s2, mut t) = (vec![], vec![], vec![], vec![]);
-        for x in 0..self.goal() {
+        for x in 0..self.live_states() {
             for act in 0..Self::N_ACTIONS {
                 let y = self.step(x, act);
                 s.push(x as f64);
                 a.push(act);
                 s2.push(y as f64);
-                t.push(y == self.goal());
+                t.push(self.is_terminal(y));
             }
         }
         Transitions::new(1, s, a, s2, t).unwrap()
@@ -77,9 +92,11 @@ impl Chain {
     /// Optimal Q by value iteration for the state reward `r` (one value per state) with the
     /// goal absorbing: `V(goal) = r(goal)/(1 − γ)`.
     pub fn q_star(&self, r: &[f64]) -> Vec<[f64; 3]> {
-        let g = self.goal();
+        let g = self.live_states();
         let mut v = vec![0.0; self.n];
-        v[g] = r[g] / (1.0 - self.gamma);
+        if self.terminal_goal {
+            v[g] = r[g] / (1.0 - self.gamma);
+        }
         let mut q = vec![[0.0; 3]; self.n];
         for _ in 0..5000 {
             for x in 0..g {
@@ -96,9 +113,11 @@ impl Chain {
 
     /// Q of the uniform random policy (iterative evaluation).
     pub fn q_uniform(&self, r: &[f64]) -> Vec<[f64; 3]> {
-        let g = self.goal();
+        let g = self.live_states();
         let mut v = vec![0.0; self.n];
-        v[g] = r[g] / (1.0 - self.gamma);
+        if self.terminal_goal {
+            v[g] = r[g] / (1.0 - self.gamma);
+        }
         let mut q = vec![[0.0; 3]; self.n];
         for _ in 0..5000 {
             for x in 0..g {
@@ -144,7 +163,7 @@ impl Chain {
                 phi[x] = 1.0;
                 b.push_step(&[x as f64], &[a as f64], &phi).unwrap();
                 x = self.step(x, a);
-                if x == self.goal() {
+                if self.is_terminal(x) {
                     terminal = true;
                     break;
                 }
