@@ -205,6 +205,21 @@ impl Girl {
         self.solve_selected(d, selection)
     }
 
+    /// GIRL with a feature selection computed beforehand (e.g. [`preprocess_dataset`] once per
+    /// dataset).
+    ///
+    /// [`preprocess_dataset`]: crate::preprocess_dataset
+    pub fn solve_with_selection(
+        &self,
+        d: &Mat<f64>,
+        selection: &FeatureSelection,
+    ) -> Result<GirlResult> {
+        self.check()?;
+        check_jacobian(d.as_ref())?;
+        selection.check_against(d.ncols())?;
+        self.solve_selected(d, selection.clone())
+    }
+
     fn solve_selected(&self, d: &Mat<f64>, selection: FeatureSelection) -> Result<GirlResult> {
         let q = d.ncols();
         let kept = selection.kept.clone();

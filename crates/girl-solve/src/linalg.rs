@@ -56,9 +56,13 @@ pub(crate) fn numerical_rank(s: &[f64], rows: usize, cols: usize, eps: f64) -> u
     s.iter().filter(|&&x| x > tol).count()
 }
 
-/// Euclidean norm of a slice.
+/// Euclidean norm of a slice: the plain sum of squares, re-done with scaling only when it
+/// overflows or underflows.
 pub(crate) fn norm2(x: &[f64]) -> f64 {
-    // Scaled to avoid overflow for large entries.
+    let ss: f64 = x.iter().map(|v| v * v).sum();
+    if ss.is_finite() && ss > 1e-290 {
+        return ss.sqrt();
+    }
     let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if scale == 0.0 || !scale.is_finite() {
         return scale;

@@ -254,6 +254,21 @@ impl Pgirl {
         self.solve_selected(d.as_ref(), selection, Some(data.n_episodes()))
     }
 
+    /// PGIRL with a feature selection computed beforehand (e.g. [`preprocess_dataset`] once
+    /// per dataset, reused across estimators and prefixes of the same episodes). `n_episodes`
+    /// enables `rank_limited_by_episodes`.
+    pub fn solve_with_selection(
+        &self,
+        d: &Mat<f64>,
+        selection: &FeatureSelection,
+        n_episodes: Option<usize>,
+    ) -> Result<PgirlResult> {
+        self.check()?;
+        check_jacobian(d.as_ref())?;
+        selection.check_against(d.ncols())?;
+        self.solve_selected(d.as_ref(), selection.clone(), n_episodes)
+    }
+
     fn solve_selected(
         &self,
         d: MatRef<'_, f64>,

@@ -122,6 +122,36 @@ pub struct FeatureSelection {
 }
 
 impl FeatureSelection {
+    /// Checks that the selection fits a problem with `q` features: kept indices increasing,
+    /// in range, and disjoint from the dropped ones, at least one kept.
+    pub(crate) fn check_against(&self, q: usize) -> Result<()> {
+        let bad = |reason: String| SolveError::InvalidParameter {
+            name: "selection",
+            reason,
+        };
+        if self.kept.is_empty() {
+            return Err(SolveError::AllFeaturesDropped);
+        }
+        if self.kept.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(bad("kept indices must be strictly increasing".into()));
+        }
+        if let Some(&last) = self.kept.last()
+            && last >= q
+        {
+            return Err(bad(format!(
+                "kept index {last} out of range for {q} features"
+            )));
+        }
+        if self
+            .dropped
+            .iter()
+            .any(|d| self.kept.binary_search(&d.index).is_ok())
+        {
+            return Err(bad("a feature is both kept and dropped".into()));
+        }
+        Ok(())
+    }
+
     fn from_drops(q: usize, mut dropped: Vec<DroppedFeature>) -> Result<Self> {
         dropped.sort_by_key(|d| d.index);
         let mut is_dropped = vec![false; q];
@@ -191,11 +221,12 @@ pub fn preprocess_jacobian(
 /// 1. drop feature r if its column is identically 0 (every entry exactly 0);
 /// 2. if all episodes have the same length and none is terminal, drop r if it is constant:
 ///    `max_t |φ_r(t) − φ_r(0)| ≤ constant_tol·max(1, max_t |φ_r(t)|)`;
-/// 3. column-pivoted QR of the remaining columns scaled to unit norm (modified Gram–Schmidt with
-///    one re-orthogonalization pass): at each step the column with the largest residual norm is
-///    chosen (near-ties within `pivot_tie_tol` → lowest index); once that residual is
-///    ≤ `dependence_tol`, it and every remaining column depend on the earlier pivots and are
-///    dropped.
+/// 3. column-pivoted QR of the remaining columns scaled to unit norm: at each step the column
+///    with the largest residual norm is chosen (near-ties within `pivot_tie_tol` → lowest
+///    index); once that residual is ≤ `dependence_tol`, it and every remaining column depend on
+///    the earlier pivots and are dropped. (Computed in one streaming pass as a blocked
+///    Householder QR `F = QR` of the scaled data, which preserves every projection and residual
+///    norm, then pivoted Gram–Schmidt with re-orthogonalization on the `c × c` factor `R`.)
 ///
 /// The Jacobian is not looked at (use [`preprocess_jacobian`] for that).
 pub fn preprocess_dataset(
@@ -206,37 +237,72 @@ pub fn preprocess_dataset(
     let q = dataset.feature_dim();
     let n = dataset.total_steps();
     let feats = dataset.features();
-    let column = |r: usize| -> Vec<f64> { (0..n).map(|t| feats[t * q + r]).collect() };
     let lengths: Vec<usize> = dataset.offsets().windows(2).map(|w| w[1] - w[0]).collect();
     let constant_test =
         lengths.iter().all(|&l| l == lengths[0]) && dataset.terminal().iter().all(|&t| !t);
 
+    // One streaming pass: per-feature max |φ|, spread around the first step, sum of squares.
+    let first = &feats[..q];
+    let mut max_abs = vec![0.0f64; q];
+    let mut spread = vec![0.0f64; q];
+    let mut gram = vec![0.0f64; q * q]; // lower triangle, row-major
+    for row in feats.chunks_exact(q) {
+        for r in 0..q {
+            let v = row[r];
+            max_abs[r] = max_abs[r].max(v.abs());
+            spread[r] = spread[r].max((v - first[r]).abs());
+            let g = &mut gram[r * q..r * q + r + 1];
+            for (s, gs) in g.iter_mut().enumerate() {
+                *gs += v * row[s];
+            }
+        }
+    }
+    let sumsq: Vec<f64> = (0..q).map(|r| gram[r * q + r]).collect();
+
     let mut dropped = Vec::new();
-    let mut candidates: Vec<(usize, Vec<f64>)> = Vec::new();
+    let mut kept_idx: Vec<usize> = Vec::new();
     for r in 0..q {
-        let c = column(r);
-        let max_abs = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        if max_abs == 0.0 {
+        if max_abs[r] == 0.0 {
             dropped.push(DroppedFeature {
                 index: r,
                 reason: DropReason::ZeroInData,
             });
-            continue;
+        } else if constant_test && spread[r] <= options.constant_tol * max_abs[r].max(1.0) {
+            dropped.push(DroppedFeature {
+                index: r,
+                reason: DropReason::ConstantInData { value: first[r] },
+            });
+        } else {
+            kept_idx.push(r);
         }
-        if constant_test {
-            let first = c[0];
-            let spread = c.iter().fold(0.0f64, |m, v| m.max((v - first).abs()));
-            if spread <= options.constant_tol * max_abs.max(1.0) {
-                dropped.push(DroppedFeature {
-                    index: r,
-                    reason: DropReason::ConstantInData { value: first },
-                });
-                continue;
-            }
-        }
-        let nrm = norm2(&c);
-        candidates.push((r, c.into_iter().map(|v| v / nrm).collect()));
     }
+    // Unit-norm scaling (scaled by max |φ| first, so the norm cannot overflow or underflow).
+    let inv_norm: Vec<f64> = kept_idx
+        .iter()
+        .map(|&r| {
+            let m = max_abs[r];
+            let ss = if sumsq[r].is_finite() && sumsq[r] > 1e-290 {
+                sumsq[r] / (m * m)
+            } else {
+                feats
+                    .chunks_exact(q)
+                    .map(|row| (row[r] / m) * (row[r] / m))
+                    .sum()
+            };
+            1.0 / (m * ss.sqrt())
+        })
+        .collect();
+    // Fast exit: if the scaled Gram matrix is safely non-singular (λ_min > gram_skip_tol,
+    // far above its rounding error n·eps), every residual norm is ≥ σ_min(F) ≫ dependence_tol
+    // and nothing can be dropped: the orthogonal QR below is skipped.
+    if !kept_idx.is_empty() && gram_is_safely_regular(&gram, q, &kept_idx, &inv_norm, n) {
+        return FeatureSelection::from_drops(q, dropped);
+    }
+    let candidates: Vec<(usize, Vec<f64>)> = kept_idx
+        .iter()
+        .zip(r_factor(feats, q, &kept_idx, &inv_norm))
+        .map(|(&r, col)| (r, col))
+        .collect();
 
     // Column-pivoted modified Gram–Schmidt with re-orthogonalization.
     let mut remaining: Vec<(usize, Vec<f64>)> = candidates;
@@ -272,6 +338,109 @@ pub fn preprocess_dataset(
         }
     }
     FeatureSelection::from_drops(q, dropped)
+}
+
+/// Smallest eigenvalue of the unit-diagonal Gram matrix above which the QR is skipped. Its
+/// square root (1e-3) is far above `dependence_tol` (1e-10), and the Gram's rounding error
+/// (`n·eps`, 1e-11 at 50 000 steps) far below it.
+const GRAM_SKIP_TOL: f64 = 1e-6;
+
+fn gram_is_safely_regular(
+    gram: &[f64],
+    q: usize,
+    kept: &[usize],
+    inv_norm: &[f64],
+    n: usize,
+) -> bool {
+    let c = kept.len();
+    if (n as f64) * f64::EPSILON * 1e3 > GRAM_SKIP_TOL || !gram.iter().all(|g| g.is_finite()) {
+        return false;
+    }
+    let g = faer::Mat::from_fn(c, c, |i, j| {
+        let (a, b) = if kept[i] >= kept[j] {
+            (kept[i], kept[j])
+        } else {
+            (kept[j], kept[i])
+        };
+        let (sa, sb) = if kept[i] >= kept[j] {
+            (inv_norm[i], inv_norm[j])
+        } else {
+            (inv_norm[j], inv_norm[i])
+        };
+        gram[a * q + b] * sa * sb
+    });
+    match g.self_adjoint_eigenvalues(faer::Side::Lower) {
+        Ok(ev) => ev.first().is_some_and(|&l| l > GRAM_SKIP_TOL),
+        Err(_) => false,
+    }
+}
+
+/// Rows of the streaming QR processed per block.
+const QR_BLOCK_ROWS: usize = 256;
+
+/// The `c × c` triangular factor `R` of `F = QR`, `F` the `n × c` matrix of the selected
+/// columns `cols` of the step-major `feats` (`q` per row) scaled by `scale`, by a blocked
+/// (TSQR-style) Householder QR: each block of rows is stacked under the current `R` and
+/// re-factorized, so the data are read once, in order. Returns the columns of `R` (length `c`;
+/// `R` has fewer non-zero rows when `n < c`).
+fn r_factor(feats: &[f64], q: usize, cols: &[usize], scale: &[f64]) -> Vec<Vec<f64>> {
+    let c = cols.len();
+    if c == 0 {
+        return Vec::new();
+    }
+    let rows: Vec<&[f64]> = feats.chunks_exact(q).collect();
+    let mut r = vec![0.0; c * c]; // column-major c × c
+    let mut buf: Vec<f64> = Vec::with_capacity((c + QR_BLOCK_ROWS) * c);
+    for block in rows.chunks(QR_BLOCK_ROWS) {
+        let m = c + block.len();
+        buf.clear();
+        buf.resize(m * c, 0.0);
+        for j in 0..c {
+            let col = &mut buf[j * m..(j + 1) * m];
+            col[..c].copy_from_slice(&r[j * c..(j + 1) * c]);
+            for (t, row) in block.iter().enumerate() {
+                col[c + t] = row[cols[j]] * scale[j];
+            }
+        }
+        householder_in_place(&mut buf, m, c);
+        for j in 0..c {
+            for i in 0..c {
+                r[j * c + i] = if i <= j { buf[j * m + i] } else { 0.0 };
+            }
+        }
+    }
+    (0..c).map(|j| r[j * c..(j + 1) * c].to_vec()).collect()
+}
+
+/// Householder QR of the column-major `m × c` matrix `a` in place: on return its upper
+/// triangle holds `R` (the reflectors are discarded).
+fn householder_in_place(a: &mut [f64], m: usize, c: usize) {
+    let mut v = vec![0.0; m];
+    for k in 0..c.min(m) {
+        let x = &a[k * m + k..(k + 1) * m];
+        let norm = norm2(x);
+        if norm == 0.0 {
+            continue;
+        }
+        let alpha = if x[0] > 0.0 { -norm } else { norm };
+        let len = m - k;
+        v[..len].copy_from_slice(x);
+        v[0] -= alpha;
+        let beta: f64 = v[..len].iter().map(|t| t * t).sum();
+        a[k * m + k] = alpha;
+        for i in k + 1..m {
+            a[k * m + i] = 0.0;
+        }
+        if beta == 0.0 {
+            continue;
+        }
+        for j in k + 1..c {
+            let col = &mut a[j * m + k..(j + 1) * m];
+            let s: f64 = v[..len].iter().zip(col.iter()).map(|(p, q)| p * q).sum();
+            let f = 2.0 * s / beta;
+            col.iter_mut().zip(&v[..len]).for_each(|(y, p)| *y -= f * p);
+        }
+    }
 }
 
 pub(crate) fn check_jacobian(d: MatRef<'_, f64>) -> Result<()> {
@@ -370,6 +539,25 @@ mod tests {
         let d = ds(feats, 5, vec![0, 3, 6], vec![true, false]);
         let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
         assert!(sel.kept.contains(&2));
+    }
+
+    #[test]
+    fn near_dependence_is_resolved_by_the_orthogonal_qr() {
+        // f2 = f0 + f1 + h·g: with h = 1e-5 the Gram is near-singular (λ_min ~ 1e-10, the QR
+        // path runs) but the residual ~1e-5 > 1e-10 keeps f2; with h = 1e-13 it is dropped.
+        let n = 40;
+        let f0: Vec<f64> = (0..n).map(|t| (t as f64 * 0.37).sin()).collect();
+        let f1: Vec<f64> = (0..n).map(|t| (t as f64 * 0.11).cos()).collect();
+        let g: Vec<f64> = (0..n).map(|t| ((t * t) as f64 * 0.05).sin()).collect();
+        for (h, dropped) in [(1e-5, false), (1e-13, true)] {
+            let mut feats = Vec::new();
+            for t in 0..n {
+                feats.extend_from_slice(&[f0[t], f1[t], f0[t] + f1[t] + h * g[t]]);
+            }
+            let d = ds(feats, 3, vec![0, 20, 40], vec![true, false]);
+            let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
+            assert_eq!(sel.dropped.len(), usize::from(dropped), "h = {h}");
+        }
     }
 
     #[test]

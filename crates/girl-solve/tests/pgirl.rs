@@ -233,6 +233,17 @@ fn degenerate_features_in_the_data() {
         ]
     ));
     assert_eq!(res.diagnostics.rank_limited_by_episodes, Some(false));
+    // The same with the selection computed once and reused.
+    let sel = girl_solve::preprocess_dataset(&data, &Default::default()).unwrap();
+    let again = Pgirl::new()
+        .solve_with_selection(&d, &sel, Some(data.n_episodes()))
+        .unwrap();
+    assert_eq!(again, res);
+    let girl = girl_solve::Girl::new();
+    assert_eq!(
+        girl.solve_with_selection(&d, &sel).unwrap(),
+        girl.solve_with_data(&d, &data).unwrap()
+    );
 
     // With a terminal episode the constant feature rewards episode length and is kept; its
     // column then enters the solve (here it makes the null space empty: PGIRL returns the
