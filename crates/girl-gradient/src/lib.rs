@@ -19,7 +19,14 @@
 //! - [`estimate`] / [`estimate_with_rewards`]: `D` with standard errors and per-column
 //!   covariances ([`GradientEstimate`]);
 //! - [`Workspace`]: the same with reusable accumulators, for repeated calls on one dataset
-//!   (GIRL's hundreds of evaluations) without allocating.
+//!   (GIRL's hundreds of evaluations) without reallocating; [`Workspace::jacobian_into`] writes
+//!   into a caller's matrix.
+//!
+//! Implementation: R, RB and eNAC accumulate per-episode outer products; G and GB buffer the
+//! per-step vectors of a chunk of steps (episodes) and accumulate them with faer matrix
+//! products. Scores and rewards are not tested one by one in the hot loop: non-finite values
+//! propagate into the result, which is checked, and only then is the dataset rescanned to name
+//! the first non-finite score or reward ([`GradientError::NonFinite`]).
 //!
 //! What belongs here: the estimators, their standard errors, the [`StepRewards`] abstraction of
 //! the per-step reward. What never belongs here: girl-gradient never simulates an environment

@@ -14,8 +14,8 @@ use crate::enac::{ENAC_RELATIVE_TOLERANCE, EnacSolver};
 use crate::{Estimator, GradientError, GradientEstimate, Quantity, Result, StepRewards};
 
 /// Reusable accumulators for the estimators, so that repeated calls (GIRL evaluates the
-/// gradient hundreds of times on one dataset) allocate nothing once the buffers have grown to
-/// the problem's size.
+/// gradient hundreds of times on one dataset) reuse their buffers instead of allocating them
+/// again once they have grown to the problem's size.
 ///
 /// Buffers are sized per call: `O(d·q)` for R and RB; a chunk of per-step vectors (about
 /// 256 KiB) for G and GB; `O(T_max·d·q)` for GB's per-time-step baselines;
@@ -117,7 +117,8 @@ fn add_products(dst: &mut [f64], lhs: &[f64], rhs: &[f64], a: usize, b: usize, k
     matmul(dst, Accum::Add, u, v.transpose(), 1.0, Par::Seq);
 }
 
-/// Per-step vectors buffered before one matrix product: about 256 KiB.
+/// Per-step vectors buffered before the matrix products: about 256 KiB (G: 64 to 4096 steps;
+/// GB: 32 to 256 episodes, so that each product has a reasonable inner dimension).
 const CHUNK_VALUES: usize = 32_768;
 
 /// Problem dimensions of one call.
@@ -252,8 +253,9 @@ impl Workspace {
     }
 
     /// Writes the `d × q` Jacobian estimate into `out` (shape `d × q`, `d = policy.n_params()`,
-    /// `q = rewards.dim()`), allocating nothing once the workspace has grown to the problem's
-    /// size (eNAC's first call at a given `d` sets up its SVD storage).
+    /// `q = rewards.dim()`). The workspace's own buffers are allocated only when they must grow
+    /// (eNAC's first call at a given `d` also sets up its SVD storage); nothing is allocated per
+    /// step or per episode.
     ///
     /// Same estimate as [`jacobian_with_rewards`](crate::jacobian_with_rewards), same errors,
     /// plus [`GradientError::DimensionMismatch`] when `out` has the wrong shape.
@@ -595,7 +597,7 @@ impl Workspace {
         let Dims { n, d, q } = ctx.dims;
         let (wu, wv, t_max) = (2 * d, q + 1, self.gamma_pow.len());
         let chunk = (CHUNK_VALUES / (t_max * (wu + wv)).max(1))
-            .clamp(8, 256)
+            .clamp(32, 256)
             .min(n);
         let block = wu * wv;
         zeroed(&mut self.acc2, t_max * block);

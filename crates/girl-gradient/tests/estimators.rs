@@ -254,7 +254,6 @@ fn config(seed: u64, cases: u32) -> ProptestConfig {
     ProptestConfig {
         cases,
         rng_seed: RngSeed::Fixed(seed),
-        failure_persistence: None,
         ..ProptestConfig::default()
     }
 }
