@@ -10,7 +10,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use girl_policy::{GaussianPolicy, MeanModel};
+use girl_mdp::Dataset;
+use girl_policy::{
+    CovarianceFit, DifferentiablePolicy, GaussianMle, GaussianPolicy, GaussianRbfBasis, GibbsMle,
+    GibbsPolicy, LinearBasis, MeanModel, PolynomialBasis, StateBasisKind,
+};
 
 /// A state basis as written in a policy file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,6 +63,9 @@ pub enum PolicySpec {
         n_actions: usize,
         /// Temperature τ.
         temperature: f64,
+        /// Reference action (preference 0); default the last action.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        reference: Option<usize>,
         /// Parameters; absent means "fit by maximum likelihood".
         #[serde(default, skip_serializing_if = "Option::is_none")]
         theta: Option<Vec<f64>>,
@@ -122,9 +129,8 @@ impl PolicySpec {
         }
     }
 
-    /// The spec of a Gaussian policy (for writing `policy.json` and result records).
+    /// The spec of a Gaussian policy with a diagonal or linear mean (for `policy.json`).
     pub fn from_gaussian(policy: &GaussianPolicy, log_likelihood: Option<f64>) -> Option<Self> {
-        use girl_policy::DifferentiablePolicy;
         let basis = match policy.mean_model() {
             MeanModel::Diagonal { .. } => BasisSpec::Diagonal,
             MeanModel::Linear { .. } => BasisSpec::Linear,
@@ -140,104 +146,252 @@ impl PolicySpec {
         })
     }
 
-    /// Builds the Gaussian policy for `state_dim`-dimensional states and `action_dim`-dimensional
-    /// actions (from the demonstrations), with `theta` given.
-    pub fn gaussian(
-        &self,
-        state_dim: usize,
-        action_dim: usize,
-        source_name: &str,
-    ) -> Result<GaussianPolicy, PolicyFileError> {
+    /// This spec with `theta` (and the fit's log-likelihood) filled in.
+    pub fn with_theta(&self, theta: &[f64], fitted_log_likelihood: Option<f64>) -> Self {
+        let mut s = self.clone();
+        match &mut s {
+            PolicySpec::Gaussian {
+                theta: t,
+                log_likelihood,
+                ..
+            }
+            | PolicySpec::Gibbs {
+                theta: t,
+                log_likelihood,
+                ..
+            } => {
+                *t = Some(theta.to_vec());
+                *log_likelihood = fitted_log_likelihood;
+            }
+        }
+        s
+    }
+
+    /// Builds the policy for the demonstrations `data`, fitting θ by maximum likelihood when the
+    /// file has none (Gaussian: least squares with the file's fixed covariance; Gibbs: penalized
+    /// Newton with λ = 1e-2, settings.md §8). Dimensions are checked against the data.
+    pub fn build(&self, data: &Dataset, source_name: &str) -> Result<BuiltPolicy, PolicyFileError> {
+        let (n, m) = (data.state_dim(), data.action_dim());
         let dim_err = |message: String| PolicyFileError::Dimension {
             source_name: source_name.to_string(),
             message,
         };
-        let unsupported = |message: String| PolicyFileError::Unsupported {
-            source_name: source_name.to_string(),
-            message,
-        };
-        let PolicySpec::Gaussian {
-            basis,
-            theta,
-            covariance,
-            ..
-        } = self
-        else {
-            return Err(unsupported(
-                "this command needs a Gaussian policy (continuous actions)".into(),
-            ));
-        };
-        let theta = theta.clone().ok_or_else(|| {
-            unsupported(
-                "the policy file has no 'theta'; fitting by maximum likelihood is not available yet"
-                    .into(),
-            )
-        })?;
-        let m = covariance.len();
-        if m != action_dim {
-            return Err(dim_err(format!(
-                "the covariance is {m}x{m} but the demonstrations have {action_dim}-dimensional actions"
-            )));
-        }
-        if let Some((i, row)) = covariance.iter().enumerate().find(|(_, r)| r.len() != m) {
-            return Err(dim_err(format!(
-                "covariance row {i} has {} entries, expected {m}",
-                row.len()
-            )));
-        }
-        let mean = match basis {
-            BasisSpec::Diagonal => {
-                if state_dim != action_dim {
-                    return Err(dim_err(format!(
-                        "a diagonal basis needs as many state as action dimensions \
-                         (demonstrations: {state_dim} and {action_dim})"
-                    )));
-                }
-                MeanModel::Diagonal { dim: state_dim }
-            }
-            BasisSpec::Linear => MeanModel::Linear {
-                state_dim,
-                action_dim,
-            },
-            other => {
-                return Err(unsupported(format!(
-                    "basis kind {other:?} is not supported yet"
-                )));
-            }
-        };
-        let expected = match mean {
-            MeanModel::Diagonal { dim } => dim,
-            _ => state_dim * action_dim,
-        };
-        if theta.len() != expected {
-            return Err(dim_err(format!(
-                "theta has {} entries but the {} basis with {state_dim}-D states and \
-                 {action_dim}-D actions has {expected} parameters",
-                theta.len(),
-                match basis {
-                    BasisSpec::Diagonal => "diagonal",
-                    _ => "linear",
-                }
-            )));
-        }
-        let flat: Vec<f64> = covariance.iter().flatten().copied().collect();
-        GaussianPolicy::new(mean, theta, flat).map_err(|source| PolicyFileError::Policy {
+        let policy_err = |source| PolicyFileError::Policy {
             source_name: source_name.to_string(),
             source,
-        })
+        };
+        let state_basis = |basis: &BasisSpec| -> Result<StateBasisKind, PolicyFileError> {
+            Ok(match basis {
+                BasisSpec::Linear => LinearBasis::new(n).map_err(policy_err)?.into(),
+                BasisSpec::Polynomial { degree } => {
+                    PolynomialBasis::new(n, *degree).map_err(policy_err)?.into()
+                }
+                BasisSpec::Rbf { centers, width } => {
+                    if let Some((i, c)) = centers.iter().enumerate().find(|(_, c)| c.len() != n) {
+                        return Err(dim_err(format!(
+                            "RBF centre {i} has {} coordinates but the states are {n}-dimensional",
+                            c.len()
+                        )));
+                    }
+                    let flat = centers.iter().flatten().copied().collect();
+                    GaussianRbfBasis::new(n, flat, *width)
+                        .map_err(policy_err)?
+                        .into()
+                }
+                BasisSpec::Diagonal => {
+                    return Err(dim_err(
+                        "a diagonal basis is only defined for Gaussian policies".into(),
+                    ));
+                }
+            })
+        };
+        let check_theta = |theta: &[f64], expected: usize| {
+            if theta.len() == expected {
+                Ok(())
+            } else {
+                Err(dim_err(format!(
+                    "theta has {} entries but the policy has {expected} parameters \
+                     ({n}-D states, {m}-D actions)",
+                    theta.len()
+                )))
+            }
+        };
+        match self {
+            PolicySpec::Gaussian {
+                basis,
+                theta,
+                covariance,
+                ..
+            } => {
+                let k = covariance.len();
+                if k != m {
+                    return Err(dim_err(format!(
+                        "the covariance is {k}x{k} but the demonstrations have {m}-dimensional actions"
+                    )));
+                }
+                if let Some((i, row)) = covariance.iter().enumerate().find(|(_, r)| r.len() != m) {
+                    return Err(dim_err(format!(
+                        "covariance row {i} has {} entries, expected {m}",
+                        row.len()
+                    )));
+                }
+                let mean = match basis {
+                    BasisSpec::Diagonal => {
+                        if n != m {
+                            return Err(dim_err(format!(
+                                "a diagonal basis needs as many state as action dimensions \
+                                 (demonstrations: {n} and {m})"
+                            )));
+                        }
+                        MeanModel::Diagonal { dim: n }
+                    }
+                    BasisSpec::Linear => MeanModel::Linear {
+                        state_dim: n,
+                        action_dim: m,
+                    },
+                    other => MeanModel::Features {
+                        basis: state_basis(other)?,
+                        action_dim: m,
+                    },
+                };
+                let flat: Vec<f64> = covariance.iter().flatten().copied().collect();
+                match theta {
+                    Some(theta) => {
+                        check_theta(theta, mean.n_params())?;
+                        let policy =
+                            GaussianPolicy::new(mean, theta.clone(), flat).map_err(policy_err)?;
+                        Ok(BuiltPolicy {
+                            spec: self.clone(),
+                            policy: LoadedPolicy::Gaussian(policy),
+                            fit: None,
+                        })
+                    }
+                    None => {
+                        // Validate Σ before fitting, so a bad covariance is reported as such.
+                        GaussianPolicy::new(mean.clone(), vec![0.0; mean.n_params()], flat.clone())
+                            .map_err(policy_err)?;
+                        let fit = GaussianMle::new(mean, CovarianceFit::Fixed(flat))
+                            .fit(data)
+                            .map_err(policy_err)?;
+                        let info = FitInfo {
+                            log_likelihood: fit.log_likelihood,
+                            iterations: fit.iterations,
+                            converged: fit.converged,
+                        };
+                        Ok(BuiltPolicy {
+                            spec: self.with_theta(fit.policy.params(), Some(fit.log_likelihood)),
+                            policy: LoadedPolicy::Gaussian(fit.policy),
+                            fit: Some(info),
+                        })
+                    }
+                }
+            }
+            PolicySpec::Gibbs {
+                basis,
+                n_actions,
+                temperature,
+                reference,
+                theta,
+                ..
+            } => {
+                if m != 1 {
+                    return Err(dim_err(format!(
+                        "a Gibbs policy needs one discrete action column (a0), the \
+                         demonstrations have {m}"
+                    )));
+                }
+                let psi = state_basis(basis)?;
+                let reference = reference.unwrap_or(n_actions.saturating_sub(1));
+                let k = girl_policy::StateBasis::dim(&psi);
+                let d = n_actions.saturating_sub(1) * k;
+                let given = theta.clone().unwrap_or_else(|| vec![0.0; d]);
+                check_theta(&given, d)?;
+                let template = GibbsPolicy::new(psi, *n_actions, reference, *temperature, given)
+                    .map_err(policy_err)?;
+                template.check_dataset(data).map_err(policy_err)?;
+                if theta.is_some() {
+                    return Ok(BuiltPolicy {
+                        spec: self.clone(),
+                        policy: LoadedPolicy::Gibbs(template),
+                        fit: None,
+                    });
+                }
+                let fit = GibbsMle::new().fit(&template, data).map_err(policy_err)?;
+                let info = FitInfo {
+                    log_likelihood: fit.log_likelihood,
+                    iterations: fit.iterations,
+                    converged: fit.converged,
+                };
+                Ok(BuiltPolicy {
+                    spec: self.with_theta(fit.policy.params(), Some(fit.log_likelihood)),
+                    policy: LoadedPolicy::Gibbs(fit.policy),
+                    fit: Some(info),
+                })
+            }
+        }
     }
+}
+
+/// A policy built from a file: continuous (Gaussian) or discrete (Gibbs).
+#[derive(Debug, Clone, PartialEq)]
+pub enum LoadedPolicy {
+    /// A Gaussian policy.
+    Gaussian(GaussianPolicy),
+    /// A Gibbs policy.
+    Gibbs(GibbsPolicy),
+}
+
+/// What a maximum-likelihood fit reported.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitInfo {
+    /// `Σ_t log π_θ̂(a_t|s_t)`.
+    pub log_likelihood: f64,
+    /// Solves (Gaussian) or Newton steps (Gibbs).
+    pub iterations: usize,
+    /// Whether the fit converged.
+    pub converged: bool,
+}
+
+/// The outcome of [`PolicySpec::build`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuiltPolicy {
+    /// The spec with θ filled in (and the log-likelihood when fitted).
+    pub spec: PolicySpec,
+    /// The policy.
+    pub policy: LoadedPolicy,
+    /// Present when θ was fitted.
+    pub fit: Option<FitInfo>,
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Two short episodes with `n`-D states and `m`-D actions.
+    fn dataset(n: usize, m: usize) -> Dataset {
+        let steps = 4;
+        Dataset::new(
+            n,
+            m,
+            1,
+            (0..steps * n).map(|k| (k as f64 * 0.37).sin()).collect(),
+            (0..steps * m).map(|k| (k as f64 * 0.71).cos()).collect(),
+            vec![0.0; steps],
+            vec![0, 2, 4],
+            vec![false, false],
+        )
+        .unwrap()
+    }
+
     #[test]
     fn parses_and_round_trips_a_gaussian_file() {
         let text = r#"{"kind": "gaussian", "basis": {"kind": "diagonal"},
                        "theta": [-0.5, -0.7], "covariance": [[1, 0], [0, 1]]}"#;
         let spec = PolicySpec::from_json(text, "p.json").unwrap();
-        let policy = spec.gaussian(2, 2, "p.json").unwrap();
+        let data = dataset(2, 2);
+        let LoadedPolicy::Gaussian(policy) = spec.build(&data, "p.json").unwrap().policy else {
+            panic!("expected a Gaussian policy");
+        };
         let back = PolicySpec::from_gaussian(&policy, None).unwrap();
         assert_eq!(back, spec);
         let rbf = r#"{"kind": "gaussian", "basis": {"kind": "rbf", "centers": [[0.0]], "width": 0.5},
@@ -261,9 +415,9 @@ mod tests {
             "p.json",
         )
         .unwrap();
-        let e = spec.gaussian(2, 2, "p.json").unwrap_err();
+        let e = spec.build(&dataset(2, 2), "p.json").unwrap_err();
         assert!(e.to_string().contains("theta has 3 entries"), "{e}");
-        let e = spec.gaussian(3, 3, "p.json").unwrap_err();
+        let e = spec.build(&dataset(3, 3), "p.json").unwrap_err();
         assert!(e.to_string().contains("covariance is 2x2"), "{e}");
         let spec = PolicySpec::from_json(
             r#"{"kind":"gaussian","basis":{"kind":"diagonal"},"theta":[1,2],"covariance":[[1,2],[2,1]]}"#,
@@ -271,7 +425,7 @@ mod tests {
         )
         .unwrap();
         assert!(matches!(
-            spec.gaussian(2, 2, "p.json"),
+            spec.build(&dataset(2, 2), "p.json"),
             Err(PolicyFileError::Policy { .. })
         ));
     }

@@ -490,3 +490,111 @@ fn simulate_and_lqr_reject_bad_numbers() {
     assert_eq!(o.status.code(), Some(2));
     assert!(!stderr(&o).contains("panicked"));
 }
+
+#[test]
+fn a_policy_without_theta_is_fitted_by_maximum_likelihood() {
+    let dir = scratch("mle");
+    let out = dir.join("run");
+    let o = girl(&[
+        "simulate",
+        "lqr",
+        "--dim",
+        "2",
+        "--weights",
+        "0.3,0.7",
+        "--episodes",
+        "200",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let demos = out.join("demos.csv");
+    let given: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("policy.json")).unwrap()).unwrap();
+    let mut unfitted = given.clone();
+    unfitted.as_object_mut().unwrap().remove("theta");
+    let policy = write(&dir, "unfitted.json", &unfitted.to_string());
+    let rec = stdout_json(&girl(&[
+        "fit",
+        "--demos",
+        demos.to_str().unwrap(),
+        "--policy",
+        &policy,
+        "--estimator",
+        "gb",
+        "--solver",
+        "pgirl",
+        "--json",
+    ]));
+    // 200 × 50 steps with unit noise: the least-squares gains are within 4 standard errors
+    // (σ/√Σs², Σs² ≥ 200·10² from the first step alone) of the expert's.
+    for j in 0..2 {
+        let fitted = rec["policy"]["theta"][j].as_f64().unwrap();
+        let truth = given["theta"][j].as_f64().unwrap();
+        assert!(
+            (fitted - truth).abs() < 4.0 / (200.0f64 * 100.0).sqrt(),
+            "{fitted} vs {truth}"
+        );
+    }
+    assert!(rec["policy"]["log_likelihood"].as_f64().unwrap() < 0.0);
+    assert_eq!(rec["policy_fit"]["converged"], true);
+    assert!(
+        (rec["weights"][0].as_f64().unwrap() - 0.3).abs() < 0.05,
+        "{}",
+        rec["weights"]
+    );
+}
+
+#[test]
+fn gibbs_policies_fit_and_reject_non_integral_actions() {
+    let dir = scratch("gibbs");
+    // Two actions; the expert mostly takes action 1 when s0 > 0.
+    let mut rows = String::from("episode,step,s0,a0,phi0,phi1\n");
+    for e in 0..6 {
+        for t in 0..5 {
+            let s = ((e * 5 + t) as f64 * 0.9).sin();
+            let a = usize::from(s > 0.0) ^ usize::from((e + t) % 4 == 0);
+            rows.push_str(&format!(
+                "{e},{t},{s},{a},{},{}\n",
+                s * s,
+                f64::from(a as u8)
+            ));
+        }
+    }
+    let demos = write(&dir, "d.csv", &rows);
+    let policy = write(
+        &dir,
+        "g.json",
+        r#"{"kind":"gibbs","basis":{"kind":"polynomial","degree":1},"n_actions":2,"temperature":1}"#,
+    );
+    let jac = stdout_json(&girl(&[
+        "jacobian",
+        "--demos",
+        &demos,
+        "--policy",
+        &policy,
+        "--estimator",
+        "gb",
+        "--json",
+    ]));
+    assert_eq!(jac["jacobian"].as_array().unwrap().len(), 2); // d = (2 − 1) × [1, s]
+    let bad = write(
+        &dir,
+        "bad.csv",
+        "episode,step,s0,a0,phi0,phi1\n0,0,0.1,1,0,0\n0,1,0.2,0.5,0,0\n1,0,0.3,0,0,0\n",
+    );
+    assert_fails(
+        &girl(&[
+            "jacobian",
+            "--demos",
+            &bad,
+            "--policy",
+            &policy,
+            "--estimator",
+            "gb",
+        ]),
+        &["g.json", "episode 0, step 1"],
+    );
+}

@@ -11,7 +11,7 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand};
 use faer::Mat;
 use girl_envs::{Horizon, InitialState, Lqr};
-use girl_experiments::policy_file::PolicySpec;
+use girl_experiments::policy_file::{BuiltPolicy, LoadedPolicy, PolicySpec};
 use girl_gradient::Estimator;
 use girl_mdp::Dataset;
 use girl_mdp::formats::{
@@ -151,7 +151,7 @@ struct JacobianArgs {
     /// Demonstrations (.csv or .npz).
     #[arg(long)]
     demos: PathBuf,
-    /// Policy file (JSON).
+    /// Policy file (JSON); without "theta" the parameters are fitted by maximum likelihood.
     #[arg(long)]
     policy: PathBuf,
     /// Estimator: r, rb, g, gb or enac.
@@ -198,6 +198,17 @@ struct FitArgs {
 }
 
 type CliResult<T> = Result<T, String>;
+
+/// Runs `$e` with `$p` bound to the concrete policy inside a [`LoadedPolicy`] (the policy
+/// traits have generic methods, so there is no `dyn DifferentiablePolicy`).
+macro_rules! with_policy {
+    ($loaded:expr, $p:ident => $e:expr) => {
+        match $loaded {
+            LoadedPolicy::Gaussian($p) => $e,
+            LoadedPolicy::Gibbs($p) => $e,
+        }
+    };
+}
 
 fn check_gamma(gamma: f64) -> CliResult<()> {
     if gamma > 0.0 && gamma <= 1.0 {
@@ -420,6 +431,12 @@ fn load_policy_spec(path: &Path) -> CliResult<PolicySpec> {
     PolicySpec::from_json(&text, &name).map_err(|e| e.to_string())
 }
 
+fn load_policy(path: &Path, data: &Dataset) -> CliResult<BuiltPolicy> {
+    let spec = load_policy_spec(path)?;
+    spec.build(data, &path.display().to_string())
+        .map_err(|e| e.to_string())
+}
+
 fn parse_estimator(text: &str) -> CliResult<Estimator> {
     text.parse::<Estimator>()
         .map_err(|_| format!("unknown estimator '{text}' (expected one of r, rb, g, gb, enac)"))
@@ -429,16 +446,10 @@ fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
     check_gamma(a.gamma)?;
     let estimator = parse_estimator(&a.estimator)?;
     let data = load_demos(&a.demos)?;
-    let spec = load_policy_spec(&a.policy)?;
-    let policy = spec
-        .gaussian(
-            data.state_dim(),
-            data.action_dim(),
-            &a.policy.display().to_string(),
-        )
-        .map_err(|e| e.to_string())?;
-    let est = girl_gradient::estimate(estimator, &data, &policy, a.gamma)
-        .map_err(|e| format!("{}: {e}", a.demos.display()))?;
+    let built = load_policy(&a.policy, &data)?;
+    let est =
+        with_policy!(&built.policy, p => girl_gradient::estimate(estimator, &data, p, a.gamma))
+            .map_err(|e| format!("{}: {e}", a.demos.display()))?;
     for w in &est.warnings {
         eprintln!("warning: {w}");
     }
@@ -566,16 +577,15 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
     }
     let t0 = Instant::now();
     let data = load_demos(&a.demos)?;
-    let spec = load_policy_spec(&a.policy)?;
-    let policy_name = a.policy.display().to_string();
-    let policy = spec
-        .gaussian(data.state_dim(), data.action_dim(), &policy_name)
-        .map_err(|e| e.to_string())?;
     let t_load = t0.elapsed().as_secs_f64();
+    let t_mle = Instant::now();
+    let built = load_policy(&a.policy, &data)?;
+    let t_fit_policy = t_mle.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
-    let est = girl_gradient::estimate(estimator, &data, &policy, a.gamma)
-        .map_err(|e| format!("{}: {e}", a.demos.display()))?;
+    let est =
+        with_policy!(&built.policy, p => girl_gradient::estimate(estimator, &data, p, a.gamma))
+            .map_err(|e| format!("{}: {e}", a.demos.display()))?;
     let t_gradient = t1.elapsed().as_secs_f64();
     for w in &est.warnings {
         eprintln!("warning: {w}");
@@ -603,9 +613,9 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
         });
         (r.weights.clone(), diag, d.kept.clone())
     } else if reestimate {
-        let r = girl_solve::GeneralGirl::new(estimator, a.gamma)
-            .max_evaluations(a.max_evals)
-            .solve(&data, &policy, &girl_solve::LinearReward::of(&data))
+        let girl = girl_solve::GeneralGirl::new(estimator, a.gamma).max_evaluations(a.max_evals);
+        let reward = girl_solve::LinearReward::of(&data);
+        let r = with_policy!(&built.policy, p => girl.solve(&data, p, &reward))
             .map_err(|e| e.to_string())?;
         let d = &r.diagnostics;
         let diag = json!({
@@ -673,8 +683,18 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
         "diagnostics": diagnostics,
         "error_bound": bound,
         "warnings": est.warnings,
-        "policy": serde_json::to_value(&spec).map_err(|e| e.to_string())?,
-        "timing_s": { "load": t_load, "gradient": t_gradient, "solve": t_solve },
+        "policy": serde_json::to_value(&built.spec).map_err(|e| e.to_string())?,
+        "policy_fit": built.fit.map(|f| json!({
+            "log_likelihood": f.log_likelihood,
+            "iterations": f.iterations,
+            "converged": f.converged,
+        })),
+        "timing_s": {
+            "load": t_load,
+            "policy_fit": t_fit_policy,
+            "gradient": t_gradient,
+            "solve": t_solve,
+        },
         "version": env!("CARGO_PKG_VERSION"),
     });
     if a.json {
