@@ -8,6 +8,10 @@
 //! steps 0.1, stopped when the spread of `C` over the Nelder–Mead simplex is
 //! `≤ 1e-12·max(1, C_best)` or after 500 evaluations (per start).
 //!
+//! Two safeguards, on by default and documented on [`GeneralGirl::restart`] and
+//! [`GeneralGirl::outside_penalty`], keep Nelder–Mead from collapsing in the flat regions
+//! of `C(Π_Δ(z))`; switching both off gives the literal §5 search.
+//!
 //! Convexity: for rewards affine in `ω` the objective is convex (one start suffices). The
 //! paper's Lemma 1 extends this to rewards convex in `ω`, which is false (settings §5), so for
 //! non-linear rewards the search is local: by default 8 starts (the centre plus 7 draws from a
@@ -248,6 +252,8 @@ pub struct StartReport {
     pub objective: f64,
     /// Objective evaluations used by this start.
     pub evaluations: usize,
+    /// Nelder–Mead restarts from the projected best point (see [`GeneralGirl::restart`]).
+    pub restarts: usize,
     /// Why it stopped.
     pub termination: SearchTermination,
 }
@@ -294,6 +300,8 @@ pub struct GeneralGirl {
     initial_step: f64,
     starts: Option<usize>,
     seed: u64,
+    restart: bool,
+    outside_penalty: bool,
 }
 
 impl GeneralGirl {
@@ -309,6 +317,8 @@ impl GeneralGirl {
             initial_step: 0.1,
             starts: None,
             seed: MULTI_START_SEED,
+            restart: true,
+            outside_penalty: true,
         }
     }
 
@@ -340,6 +350,38 @@ impl GeneralGirl {
     /// else 8.
     pub fn starts(mut self, n: usize) -> Self {
         self.starts = Some(n);
+        self
+    }
+
+    /// Restart rule (default on). When the spread test of settings §5 fires, Nelder–Mead is
+    /// restarted from the mapped best point `map(z_best)` (for the simplex: the projected
+    /// weights) with fresh initial steps; the search has converged only when a restart brings
+    /// no decrease of `C_best` beyond the spread tolerance. Evaluations count against the same
+    /// cap.
+    ///
+    /// Why: with `ω = Π_Δ(z)` the objective is flat in `z` wherever a coordinate is clipped to
+    /// 0, so the Nelder–Mead simplex can collapse onto a face of the weight simplex (e.g.
+    /// `ω_1 = 0` when `ω_E,1 = 0.0188`, the Table 1 weights) and pass the spread test at a
+    /// non-stationary point. Measured on 5-D LQR data (5 estimators × 10/100/1000 episodes of
+    /// one dataset): the literal search "converged" in 6 of 15 runs at 1.2–64× the fast-mode
+    /// optimum, so the §5 claim "converged ⇒ agrees with the fast mode to 1e-6" failed;
+    /// restarts alone left 1 of 15 (27×); with [`outside_penalty`](Self::outside_penalty) as
+    /// well, 0 of 15 (all within 2e-8 relative of the optimum, all at the 500 cap). Both
+    /// switches off give the literal §5 search.
+    pub fn restart(mut self, on: bool) -> Self {
+        self.restart = on;
+        self
+    }
+
+    /// Outside penalty (default on; simplex and box domains). Nelder–Mead minimizes
+    /// `C(map(z)) + ρ·‖z − map(z)‖²` with `ρ = max(1, |C(z₀)|)` fixed at the start's first
+    /// evaluation; the reported objective is always `C(map(z))`. The penalty is 0 on the
+    /// domain, so the minimizer is unchanged (`z* = ω*`), but it removes the flat regions of
+    /// `C(Π_Δ(z))` (along `1`, and wherever a coordinate is clipped) in which the
+    /// Nelder–Mead simplex otherwise collapses onto a face of the domain (see
+    /// [`restart`](Self::restart) for the measurement).
+    pub fn outside_penalty(mut self, on: bool) -> Self {
+        self.outside_penalty = on;
         self
     }
 
@@ -482,18 +524,29 @@ impl GeneralGirl {
         let mut reports = Vec::with_capacity(n_starts);
         let mut best: Option<(usize, Vec<f64>)> = None; // (report index, gradient)
         for z0 in starts {
+            // Penalty weight for the distance outside the domain (see `outside_penalty`).
+            let mut rho: Option<f64> = None;
+            let penalize = self.outside_penalty && self.domain != Domain::Unconstrained;
             let mut f = |z: &[f64]| -> Result<f64> {
                 let omega = self.domain.map(z);
-                Ok(self
+                let c = self
                     .evaluate(&mut ws, &mut g, data, policy, reward, &omega)?
-                    .0)
+                    .0;
+                if !penalize {
+                    return Ok(c);
+                }
+                let r = *rho.get_or_insert(c.abs().max(1.0));
+                let dist2: f64 = z.iter().zip(&omega).map(|(a, b)| (a - b) * (a - b)).sum();
+                Ok(c + r * dist2)
             };
-            let nm = nelder_mead(
+            let nm = nelder_mead_with_restarts(
                 &mut f,
                 &z0,
+                |z: &[f64]| self.domain.map(z),
                 self.initial_step,
                 self.max_evaluations,
                 self.spread_tol,
+                self.restart,
             )?;
             let weights = self.domain.map(&nm.x);
             let (objective, grad) =
@@ -503,6 +556,7 @@ impl GeneralGirl {
                 weights,
                 objective,
                 evaluations: nm.evaluations,
+                restarts: nm.restarts,
                 termination: nm.termination,
             });
             let idx = reports.len() - 1;
@@ -532,8 +586,53 @@ impl GeneralGirl {
 
 struct NmOutcome {
     x: Vec<f64>,
+    fx: f64,
     evaluations: usize,
+    restarts: usize,
     termination: SearchTermination,
+}
+
+/// [`nelder_mead`] with the restart rule of [`GeneralGirl::restart`]: after a converged run,
+/// restart from `map(x_best)`; stop when a restart does not lower the best value by more than
+/// `tol·max(1, |f_best|)`, or at the evaluation cap (shared by all runs).
+fn nelder_mead_with_restarts<F, M>(
+    f: &mut F,
+    x0: &[f64],
+    map: M,
+    step: f64,
+    max_evals: usize,
+    tol: f64,
+    restart: bool,
+) -> Result<NmOutcome>
+where
+    F: FnMut(&[f64]) -> Result<f64>,
+    M: Fn(&[f64]) -> Vec<f64>,
+{
+    let n = x0.len();
+    let mut out = nelder_mead(f, x0, step, max_evals, tol)?;
+    if !restart {
+        return Ok(out);
+    }
+    while out.termination == SearchTermination::Converged {
+        let remaining = max_evals - out.evaluations;
+        if remaining < n + 1 {
+            out.termination = SearchTermination::EvaluationCap;
+            break;
+        }
+        let again = nelder_mead(f, &map(&out.x), step, remaining, tol)?;
+        let improved = out.fx - again.fx > tol * again.fx.abs().max(1.0);
+        out.evaluations += again.evaluations;
+        out.restarts += 1;
+        if again.fx < out.fx {
+            out.x = again.x;
+            out.fx = again.fx;
+        }
+        out.termination = again.termination;
+        if !improved {
+            break;
+        }
+    }
+    Ok(out)
 }
 
 /// Nelder–Mead (standard coefficients: reflection 1, expansion 2, contraction ½, shrink ½) from
@@ -639,7 +738,9 @@ where
     };
     Ok(NmOutcome {
         x: pts[0].clone(),
+        fx: vals[0],
         evaluations: evals,
+        restarts: 0,
         termination,
     })
 }

@@ -280,3 +280,42 @@ fn box_domain_and_cap() {
     );
     assert!(capped.diagnostics.evaluations <= 12);
 }
+
+#[test]
+fn projection_flatness_without_penalty_and_restart() {
+    // Table 1's 5-D weights have ω_1 = 0.0188, close to a face of the simplex. With the literal
+    // §5 search (ω = Π_Δ(z), no outside penalty, no restart) Nelder–Mead collapses onto the
+    // face ω_1 = 0 where C(Π_Δ(z)) is flat in z_1, passes the spread test there and reports
+    // convergence far above the optimum; the default search does not.
+    let w = [0.0188, 0.2683, 0.0816, 0.5197, 0.1116];
+    let lqr = Lqr::paper(5).unwrap();
+    let policy = lqr.expert_policy(&w, 1.0).unwrap();
+    let data = lqr.simulate(&policy, 100, 1).unwrap();
+    let est = Estimator::Enac;
+    let d = girl_gradient::jacobian(est, &data, &policy, 0.9).unwrap();
+    let fast = Girl::new().solve_with_data(&d, &data).unwrap();
+    let reward = LinearReward::of(&data);
+    let literal = GeneralGirl::new(est, 0.9)
+        .restart(false)
+        .outside_penalty(false)
+        .solve(&data, &policy, &reward)
+        .unwrap();
+    assert_eq!(
+        literal.diagnostics.termination,
+        SearchTermination::Converged
+    );
+    assert!(literal.objective > 2.0 * fast.objective);
+    assert_eq!(literal.weights[0], 0.0);
+    let default = GeneralGirl::new(est, 0.9)
+        .solve(&data, &policy, &reward)
+        .unwrap();
+    assert!(default.objective <= fast.objective * (1.0 + 1e-6));
+    assert!(linf(&default.weights, &fast.weights) < 1e-4);
+    eprintln!(
+        "5-D eNAC 100 episodes: literal C/C* = {:.1}, default C/C* - 1 = {:.1e} ({:?}, {} evaluations)",
+        literal.objective / fast.objective,
+        default.objective / fast.objective - 1.0,
+        default.diagnostics.termination,
+        default.diagnostics.evaluations
+    );
+}

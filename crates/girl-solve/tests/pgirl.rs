@@ -489,3 +489,36 @@ fn errors_are_typed() {
     fn send_sync<T: Send + Sync + std::error::Error>() {}
     send_sync::<girl_solve::SolveError>();
 }
+
+#[test]
+fn mountain_car_shape_six_by_forty_nine() {
+    // d = 6, q = 49 (settings §8): null space of dimension 43, C(49, 7) supports → the seeded
+    // local search; the member has the theoretical 7 non-zeros and lies in the null space.
+    // MaxExpertValue solves one LP on the same null space.
+    let mut r = rng(4);
+    let w = random_simplex(&mut r, 49);
+    let d = jacobian_with_null(&mut r, 6, &w);
+    let res = Pgirl::new().solve(&d).unwrap();
+    assert_eq!(res.diagnostics.null_space_dim, 43);
+    assert!(matches!(
+        res.diagnostics.branch,
+        Branch::SparsestMember {
+            mode: SearchMode::LocalSearch,
+            ..
+        }
+    ));
+    assert_eq!(res.diagnostics.raw.iter().filter(|v| **v != 0.0).count(), 7);
+    assert!(norm2(&mat_vec(&d, &res.diagnostics.raw)) < 1e-12);
+    assert_on_simplex(&res.weights);
+    let mu: Vec<f64> = (0..49).map(|j| (j as f64).sin().abs()).collect();
+    let res = Pgirl::new()
+        .selection(NullSpaceSelection::MaxExpertValue { mu })
+        .solve(&d)
+        .unwrap();
+    assert!(matches!(
+        res.diagnostics.branch,
+        Branch::MaxExpertValue { .. }
+    ));
+    assert!(norm2(&mat_vec(&d, &res.weights)) < 1e-10);
+    assert_on_simplex(&res.weights);
+}
