@@ -598,3 +598,127 @@ fn gibbs_policies_fit_and_reject_non_integral_actions() {
         &["g.json", "episode 0, step 1"],
     );
 }
+
+/// The classic dynamics written out independently (Sutton & Barto; settings.md §8 order).
+fn classic_step(p: f64, v: f64, a: usize) -> (f64, f64) {
+    let mut v = (v + (a as f64 - 1.0) * 0.001 + (3.0 * p).cos() * (-0.0025)).clamp(-0.07, 0.07);
+    let p = (p + v).clamp(-1.2, 0.6);
+    if p == -1.2 && v < 0.0 {
+        v = 0.0;
+    }
+    (p, v)
+}
+
+#[test]
+fn mountain_car_replay_matches_the_classic_dynamics_bit_for_bit() {
+    let actions: Vec<usize> = (0..400).map(|k| [2, 2, 0, 1, 2, 0, 0, 2][k % 8]).collect();
+    let list: Vec<String> = actions.iter().map(|a| a.to_string()).collect();
+    let out = stdout_json(&girl(&[
+        "mountain-car",
+        "replay",
+        "--start",
+        "-0.5,0",
+        "--actions",
+        &list.join(","),
+        "--json",
+    ]));
+    let (mut p, mut v) = (-0.5, 0.0);
+    let mut ended = None;
+    for (k, &a) in actions.iter().enumerate() {
+        (p, v) = classic_step(p, v, a);
+        assert_eq!(
+            out["position"][k].as_f64().unwrap().to_bits(),
+            p.to_bits(),
+            "step {k}"
+        );
+        assert_eq!(
+            out["velocity"][k].as_f64().unwrap().to_bits(),
+            v.to_bits(),
+            "step {k}"
+        );
+        if p >= 0.5 && v >= 0.0 {
+            ended = Some(k);
+            break;
+        }
+    }
+    assert_eq!(out["terminated_at"].as_u64().map(|k| k as usize), ended);
+    let n = out["position"].as_array().unwrap().len();
+    assert_eq!(n, ended.map_or(actions.len(), |k| k + 1));
+    // Reaching the goal from just below it, with `=` and a negative start.
+    let out = stdout_json(&girl(&[
+        "mountain-car",
+        "replay",
+        "--start=0.49,0.06",
+        "--actions",
+        "2,2",
+        "--json",
+    ]));
+    assert_eq!(out["terminated_at"], 0);
+    assert_fails(
+        &girl(&[
+            "mountain-car",
+            "replay",
+            "--start",
+            "-0.5,0",
+            "--actions",
+            "1,3",
+        ]),
+        &["action"],
+    );
+    assert_fails(
+        &girl(&[
+            "mountain-car",
+            "replay",
+            "--start",
+            "-0.5",
+            "--actions",
+            "1",
+        ]),
+        &["--start needs two numbers"],
+    );
+}
+
+#[test]
+fn simulated_mountain_car_demonstrations_fit_with_a_gibbs_policy() {
+    let dir = scratch("mc");
+    let out = dir.join("run");
+    let o = girl(&[
+        "simulate",
+        "mountain-car",
+        "--episodes",
+        "5",
+        "--seed",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let demos = out.join("demos.csv");
+    let header = std::fs::read_to_string(&demos).unwrap();
+    assert!(header.starts_with("episode,step,s0,s1,a0,phi0,"));
+    assert!(header.lines().next().unwrap().contains("phi48,terminal"));
+    let rec = stdout_json(&girl(&[
+        "fit",
+        "--demos",
+        demos.to_str().unwrap(),
+        "--policy",
+        out.join("policy.json").to_str().unwrap(),
+        "--estimator",
+        "gb",
+        "--solver",
+        "pgirl",
+        "--selection",
+        "max-expert-value",
+        "--json",
+    ]));
+    let w: Vec<f64> = rec["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(w.len(), 49);
+    assert!(w.iter().all(|x| *x >= 0.0) && (w.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    assert_eq!(rec["policy"]["theta"].as_array().unwrap().len(), 6);
+    assert!(rec["diagnostics"]["null_space_dim"].as_u64().unwrap() > 1);
+}

@@ -40,6 +40,49 @@ enum Command {
     Jacobian(JacobianArgs),
     /// Recover reward weights from demonstrations (PGIRL or GIRL).
     Fit(FitArgs),
+    /// The classic mountain car.
+    #[command(subcommand, name = "mountain-car")]
+    MountainCar(MountainCarCommand),
+}
+
+#[derive(Subcommand, Debug)]
+enum MountainCarCommand {
+    /// The state after each action of a sequence, from a start state (classic dynamics).
+    Replay(ReplayArgs),
+}
+
+#[derive(Args, Debug)]
+struct ReplayArgs {
+    /// Start state `P,V`.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    start: Vec<f64>,
+    /// Actions (0 = push left, 1 = none, 2 = push right), comma-separated.
+    #[arg(long, value_delimiter = ',', required = true)]
+    actions: Vec<usize>,
+    /// Print JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct SimulateMountainCarArgs {
+    /// Number of expert episodes (each ends at the goal or after 300 steps).
+    #[arg(long)]
+    episodes: usize,
+    /// Seed of the simulation.
+    #[arg(long)]
+    seed: u64,
+    /// Output directory (demos.csv with the 49 RBF reward features, policy.json, meta.json).
+    #[arg(long)]
+    out: PathBuf,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -47,6 +90,10 @@ enum SimulateCommand {
     /// Demonstrations of the LQR expert optimal for --weights (writes demos.csv, policy.json,
     /// meta.json into --out).
     Lqr(SimulateLqrArgs),
+    /// Demonstrations of the mountain-car expert (push in the direction of motion, random action
+    /// with probability 0.1; starts p ~ U[-1.2, -0.9], v ~ U[-0.07, 0]).
+    #[command(name = "mountain-car")]
+    MountainCar(SimulateMountainCarArgs),
 }
 
 #[derive(Args, Debug)]
@@ -182,6 +229,11 @@ struct FitArgs {
     /// Discount factor γ in (0, 1].
     #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
     gamma: f64,
+    /// PGIRL's choice within a null space of dimension > 1 (q > d, few episodes): `sparsest`
+    /// (the paper's ℓ½ member) or `max-expert-value` (maximize the expert's discounted feature
+    /// expectation, settings.md §8).
+    #[arg(long, default_value = "sparsest")]
+    selection: String,
     /// GIRL mode: `fast` (QP on the cached Jacobian) or `reestimate` (paper-faithful search that
     /// re-estimates the gradient at every evaluation).
     #[arg(long, default_value = "fast")]
@@ -593,7 +645,20 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
 
     let t2 = Instant::now();
     let (weights, diagnostics, kept) = if solver == "pgirl" {
+        let selection = match a.selection.as_str() {
+            "sparsest" => girl_solve::NullSpaceSelection::Sparsest,
+            "max-expert-value" => girl_solve::NullSpaceSelection::MaxExpertValue {
+                mu: girl_solve::expert_feature_expectations(&data, a.gamma)
+                    .map_err(|e| e.to_string())?,
+            },
+            other => {
+                return Err(format!(
+                    "unknown --selection '{other}' (expected sparsest or max-expert-value)"
+                ));
+            }
+        };
         let r = girl_solve::Pgirl::new()
+            .selection(selection)
             .solve_with_data(&est.jacobian, &data)
             .map_err(|e| e.to_string())?;
         let d = &r.diagnostics;
@@ -728,6 +793,90 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
     Ok(())
 }
 
+fn replay_command(a: &ReplayArgs) -> CliResult<()> {
+    let [p, v] = a.start[..] else {
+        return Err(format!(
+            "--start needs two numbers P,V, got {}",
+            a.start.len()
+        ));
+    };
+    let (positions, velocities, terminated_at) =
+        girl_envs::mountain_car::replay((p, v), &a.actions).map_err(|e| e.to_string())?;
+    if a.json {
+        println!(
+            "{}",
+            json!({"position": positions, "velocity": velocities, "terminated_at": terminated_at})
+        );
+    } else {
+        println!("{:>6} {:>22} {:>22}", "step", "position", "velocity");
+        for (k, (p, v)) in positions.iter().zip(&velocities).enumerate() {
+            println!("{k:>6} {p:>22.17} {v:>22.17}");
+        }
+        match terminated_at {
+            Some(k) => println!("goal reached after action {k}"),
+            None => println!("goal not reached"),
+        }
+    }
+    Ok(())
+}
+
+fn simulate_mountain_car(a: &SimulateMountainCarArgs) -> CliResult<()> {
+    use girl_envs::mountain_car::{MountainCar, MountainCarExpert};
+    if a.episodes == 0 {
+        return Err("--episodes must be at least 1".into());
+    }
+    let car = MountainCar::paper();
+    let data = car
+        .simulate(&MountainCarExpert::paper(), a.episodes, a.seed)
+        .map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let demos = a.out.join("demos.csv");
+    let file = File::create(&demos).map_err(|e| format!("{}: {e}", demos.display()))?;
+    write_demonstrations_csv(&data, std::io::BufWriter::new(file))
+        .map_err(|e| format!("{}: {e}", demos.display()))?;
+    // The paper's expert model (settings.md §8), to be fitted by maximum likelihood.
+    let policy = json!({
+        "kind": "gibbs",
+        "basis": {"kind": "polynomial", "degree": 1},
+        "n_actions": 3,
+        "temperature": 1.0,
+    });
+    write_out(
+        &a.out.join("policy.json"),
+        &serde_json::to_string_pretty(&policy).map_err(|e| e.to_string())?,
+    )?;
+    let meta = json!({
+        "environment": "mountain-car",
+        "episodes": a.episodes,
+        "seed": a.seed,
+        "gamma": girl_envs::mountain_car::MOUNTAIN_CAR_GAMMA,
+        "expert_random_action_probability": girl_envs::mountain_car::EXPERT_RANDOM_ACTION_PROBABILITY,
+        "features": "7x7 Gaussian RBFs, position-major (settings.md §8)",
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    write_out(
+        &a.out.join("meta.json"),
+        &serde_json::to_string_pretty(&meta).map_err(|e| e.to_string())?,
+    )?;
+    let terminal = data.terminal().iter().filter(|t| **t).count();
+    if a.json {
+        println!(
+            "{}",
+            json!({"out": a.out, "episodes": a.episodes, "steps": data.total_steps(),
+                   "terminal_episodes": terminal})
+        );
+    } else {
+        println!(
+            "wrote {} episodes ({} steps, {} reached the goal) to {}/{{demos.csv, policy.json, meta.json}}",
+            a.episodes,
+            data.total_steps(),
+            terminal,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -743,6 +892,8 @@ fn main() -> ExitCode {
         Command::Lqr(LqrCommand::Expert(a)) => lqr_expert(a),
         Command::Jacobian(a) => jacobian_command(a),
         Command::Fit(a) => fit_command(a),
+        Command::MountainCar(MountainCarCommand::Replay(a)) => replay_command(a),
+        Command::Simulate(SimulateCommand::MountainCar(a)) => simulate_mountain_car(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
