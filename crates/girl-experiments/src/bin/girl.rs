@@ -627,10 +627,15 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
     if !(a.delta > 0.0 && a.delta < 1.0) {
         return Err(format!("--delta must be in (0, 1), got {}", a.delta));
     }
+    // A spinner on stderr; indicatif hides it when stderr is not a terminal.
+    let spinner = indicatif::ProgressBar::new_spinner();
+    spinner.enable_steady_tick(std::time::Duration::from_millis(120));
+    spinner.set_message("loading demonstrations");
     let t0 = Instant::now();
     let data = load_demos(&a.demos)?;
     let t_load = t0.elapsed().as_secs_f64();
     let t_mle = Instant::now();
+    spinner.set_message("building the policy");
     let built = load_policy(&a.policy, &data)?;
     let t_fit_policy = t_mle.elapsed().as_secs_f64();
 
@@ -713,6 +718,7 @@ fn fit_command(a: &FitArgs) -> CliResult<()> {
         (r.weights.clone(), diag, d.kept.clone())
     };
     let t_solve = t2.elapsed().as_secs_f64();
+    spinner.finish_and_clear();
 
     // Theorem 2 on the kept features, with data-driven radii at confidence 1 − δ.
     let bound = est.covariance.as_ref().and_then(|cov| {
