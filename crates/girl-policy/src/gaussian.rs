@@ -372,6 +372,19 @@ impl DifferentiablePolicy for GaussianPolicy {
     }
 
     fn score(&self, state: &[f64], action: &[f64], out: &mut [f64]) {
+        // The paper's LQR expert (diagonal gain, diagonal Σ): g_p = s_p (a_p − θ_p s_p)/σ²_p
+        // needs no temporaries; this is the estimators' hot path.
+        if let (MeanModel::Diagonal { dim }, Some(p)) = (&self.mean, &self.diag_precision) {
+            for (((o, &s), &a), (&k, &w)) in out[..*dim]
+                .iter_mut()
+                .zip(state)
+                .zip(action)
+                .zip(self.theta.iter().zip(p))
+            {
+                *o = s * w * (a - k * s);
+            }
+            return;
+        }
         let mut r = [0.0f64; MAX_ACTION_DIM];
         let mut diff = [0.0f64; MAX_ACTION_DIM];
         if let MeanModel::Features { basis, action_dim } = &self.mean {
