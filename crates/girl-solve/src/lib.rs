@@ -54,7 +54,7 @@ pub use linalg::RANK_EPS;
 pub use lspi::{
     DEFAULT_LSPI_MAX_ITERATIONS, DEFAULT_LSPI_RIDGE, DEFAULT_LSPI_WEIGHT_TOLERANCE, GreedyPolicy,
     LinearStateActionReward, LinearStateReward, Lspi, LspiProblem, LspiResult, LspiTermination,
-    Reward, Transitions,
+    Reward, Transitions, clear_simd_upper_state,
 };
 pub use pgirl::{
     Branch, NullSpaceSelection, Pgirl, PgirlDiagnostics, PgirlResult, PlaneVariant,

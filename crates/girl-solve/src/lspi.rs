@@ -46,6 +46,20 @@ pub const DEFAULT_LSPI_MAX_ITERATIONS: usize = 120;
 /// Default weight-change threshold `‖Δw‖₂ ≤ 1e-8` (settings §8).
 pub const DEFAULT_LSPI_WEIGHT_TOLERANCE: f64 = 1e-8;
 
+/// Clears the upper halves of the vector registers after faer's matrix products.
+///
+/// faer's x86-64 matrix-multiplication kernels (AVX-512 on machines that have it) return with
+/// the upper register state dirty; until something executes `vzeroupper`, every later scalar
+/// (legacy-SSE) instruction pays a transition penalty. Measured on an AVX-512 Xeon: the 49-RBF
+/// evaluation of mountain car ran 28× slower after one `Mat` product (1.1 s instead of 40 ms
+/// per 100 000 states). Any small faer routine dispatched through its SIMD layer ends with
+/// `vzeroupper`, which is what this does (the norm of a 16-vector). Call it after faer work and
+/// before long scalar loops; it costs tens of nanoseconds.
+pub fn clear_simd_upper_state() {
+    let v = faer::Col::<f64>::from_fn(16, |i| i as f64);
+    std::hint::black_box(v.norm_l2());
+}
+
 /// A batch of transitions `(s_i, a_i, s′_i, terminal_i)` with discrete actions, and, where the
 /// data are episodes, the action taken next in the same episode (`a_{i+1}`, for on-policy
 /// evaluation of the demonstrator as in SCIRL's LSTD-μ).
@@ -565,6 +579,7 @@ impl Lspi {
                 ),
             ));
         }
+        clear_simd_upper_state();
         let (n, k) = (samples.len(), basis.dim());
         let mut psi = Mat::<f64>::zeros(n, k);
         let mut psi_next = Mat::<f64>::zeros(n, k);
@@ -727,6 +742,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
     /// Runs LSPI for `reward` (evaluated on every sample's pre-step state and action, and as
     /// `max_b r(s′, b)` at terminal next states).
     pub fn solve<R: Reward + ?Sized>(&self, reward: &R) -> Result<LspiResult> {
+        clear_simd_upper_state();
         let n = self.samples.len();
         let mut rewards = vec![0.0; n];
         let mut absorbing = vec![0.0; n];
@@ -843,6 +859,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
             1.0,
             Par::Seq,
         );
+        clear_simd_upper_state();
         let mut out = Vec::new();
         for idx in &self.nonterminal_by_action {
             for &i in idx {
@@ -900,6 +917,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
             m[(i, i)] += self.settings.ridge;
         }
         let x = m.partial_piv_lu().solve(b);
+        clear_simd_upper_state();
         let w: Vec<f64> = (0..dim).map(|i| x[(i, 0)]).collect();
         if w.iter().any(|v| !v.is_finite()) {
             return Err(SolveError::Decomposition(

@@ -235,6 +235,7 @@ impl LargeMarginClassifier {
     }
 
     fn run(&self, f: &Features<'_>, n_actions: usize, labels: &[usize]) -> Result<ClassifierFit> {
+        crate::lspi::clear_simd_upper_state();
         let n = labels.len();
         let p = f.dim(n_actions);
         let lambda = self.lambda;

@@ -45,6 +45,7 @@ pub(crate) fn state_features<B: StateBasis + ?Sized>(
     states: impl Iterator<Item = impl AsRef<[f64]>>,
     n: usize,
 ) -> Result<Vec<f64>> {
+    crate::lspi::clear_simd_upper_state();
     let k = basis.dim();
     let mut out = vec![0.0; n * k];
     for (i, s) in states.enumerate() {
@@ -97,6 +98,7 @@ pub(crate) fn ridge_solve(
         a[(i, i)] += ridge;
     }
     let x = a.partial_piv_lu().solve(b);
+    crate::lspi::clear_simd_upper_state();
     for j in 0..x.ncols() {
         for i in 0..x.nrows() {
             if !x[(i, j)].is_finite() {

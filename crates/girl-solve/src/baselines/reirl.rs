@@ -133,6 +133,7 @@ impl RelativeEntropyIrl {
                 what: "feature counts",
             });
         }
+        crate::lspi::clear_simd_upper_state();
         let m = sampled.len() / q;
         let mut theta = vec![0.0; q];
         let mut g = vec![0.0; q];
