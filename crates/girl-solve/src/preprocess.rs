@@ -241,22 +241,24 @@ pub fn preprocess_dataset(
     let constant_test =
         lengths.iter().all(|&l| l == lengths[0]) && dataset.terminal().iter().all(|&t| !t);
 
-    // One streaming pass: per-feature max |φ|, spread around the first step, sum of squares.
+    // Per-feature max |φ| and spread around the first step (one pass), and the Gram matrix
+    // FᵀF of the raw features (faer's product on the step-major data, no copy).
     let first = &feats[..q];
     let mut max_abs = vec![0.0f64; q];
     let mut spread = vec![0.0f64; q];
-    let mut gram = vec![0.0f64; q * q]; // lower triangle, row-major
     for row in feats.chunks_exact(q) {
-        for r in 0..q {
-            let v = row[r];
-            max_abs[r] = max_abs[r].max(v.abs());
-            spread[r] = spread[r].max((v - first[r]).abs());
-            let g = &mut gram[r * q..r * q + r + 1];
-            for (s, gs) in g.iter_mut().enumerate() {
-                *gs += v * row[s];
-            }
+        for ((m, sp), (v, f0)) in max_abs
+            .iter_mut()
+            .zip(spread.iter_mut())
+            .zip(row.iter().zip(first))
+        {
+            *m = m.max(v.abs());
+            *sp = sp.max((v - f0).abs());
         }
     }
+    let fm = faer::MatRef::from_row_major_slice(feats, n, q);
+    let gm = fm.transpose() * fm;
+    let gram: Vec<f64> = (0..q * q).map(|k| gm[(k / q, k % q)]).collect(); // row-major
     let sumsq: Vec<f64> = (0..q).map(|r| gram[r * q + r]).collect();
 
     let mut dropped = Vec::new();
