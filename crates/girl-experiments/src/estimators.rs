@@ -17,11 +17,12 @@ use faer::Mat;
 use girl_envs::{Horizon, Lqr};
 use girl_gradient::{Estimator, estimate};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::{Progress, Result};
 
 /// The grid of the estimator-accuracy table.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EstimatorGrid {
     /// LQR dimensions.
     pub dims: Vec<usize>,
@@ -104,59 +105,129 @@ pub struct EstimatorRow {
     pub stderr_ratio: f64,
 }
 
-/// Runs the grid (parallel over (dimension, dataset) cells; results in cell order).
-pub fn run(grid: &EstimatorGrid, progress: &dyn Progress) -> Result<Vec<EstimatorRow>> {
+/// One estimate of a cell, stored row-major (`d × q`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EstimateRecord {
+    /// Episodes (a prefix of the cell's dataset).
+    pub episodes: usize,
+    /// The estimator.
+    #[serde(with = "crate::grid::estimator_name")]
+    pub estimator: Estimator,
+    /// `D̂`, row-major.
+    pub jacobian: Vec<f64>,
+    /// Reported standard errors, row-major, if defined.
+    pub stderr: Option<Vec<f64>>,
+}
+
+/// The output of one (dimension, dataset) cell: every (episodes, estimator) estimate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EstimatorCell {
+    /// `d = q` (the LQR dimension).
+    pub dim: usize,
+    /// The estimates, episodes-major.
+    pub estimates: Vec<EstimateRecord>,
+}
+
+fn row_major(m: &Mat<f64>) -> Vec<f64> {
+    (0..m.nrows())
+        .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
+        .collect()
+}
+
+fn from_row_major(dim: usize, v: &[f64]) -> Mat<f64> {
+    Mat::from_fn(dim, dim, |i, j| v[i * dim + j])
+}
+
+/// Computes one cell: dataset `k` of dimension `dim` (seed `cell_seed(grid.seed, [dim, k])`)
+/// and every estimator on every prefix.
+pub fn run_cell(grid: &EstimatorGrid, dim: usize, k: usize) -> Result<EstimatorCell> {
     let n_max = *grid
         .episodes
         .iter()
         .max()
         .ok_or_else(|| crate::ExperimentError::Config("no episode counts".into()))?;
-    progress.start((grid.dims.len() * grid.datasets) as u64);
+    let lqr = Lqr::paper(dim)?;
+    let policy = lqr.expert_policy(&expert_weights(dim), 1.0)?;
+    let seed = cell_seed(grid.seed, &[dim as u64, k as u64]);
+    let data = lqr.simulate(&policy, n_max, seed)?;
+    let mut estimates = Vec::new();
+    for &n in &grid.episodes {
+        let prefix = data.prefix(n).map_err(girl_envs::EnvError::from)?;
+        for &e in &Estimator::ALL {
+            let est = estimate(e, &prefix, &policy, lqr.gamma())?;
+            estimates.push(EstimateRecord {
+                episodes: n,
+                estimator: e,
+                jacobian: row_major(&est.jacobian),
+                stderr: est.stderr.as_ref().map(row_major),
+            });
+        }
+    }
+    Ok(EstimatorCell { dim, estimates })
+}
+
+/// The table from the cells (in any order of dimensions; datasets in cell order).
+pub fn summarize_cells(
+    grid: &EstimatorGrid,
+    cells: &[&EstimatorCell],
+) -> Result<Vec<EstimatorRow>> {
     let mut rows = Vec::new();
     for &dim in &grid.dims {
         let lqr = Lqr::paper(dim)?;
         let policy = lqr.expert_policy(&expert_weights(dim), 1.0)?;
         let exact = lqr.exact_jacobian(&policy, Horizon::Finite(lqr.horizon()))?;
         let enac_target = lqr.enac_target(&policy)?;
-        // cells[dataset][episode_index][estimator]
-        let cells: Vec<Vec<Vec<Sample>>> = (0..grid.datasets)
-            .into_par_iter()
-            .map(|k| {
-                let seed = cell_seed(grid.seed, &[dim as u64, k as u64]);
-                let data = lqr.simulate(&policy, n_max, seed)?;
-                let out = grid
-                    .episodes
-                    .iter()
-                    .map(|&n| {
-                        let prefix = data.prefix(n).map_err(girl_envs::EnvError::from)?;
-                        Estimator::ALL
-                            .iter()
-                            .map(|&e| {
-                                let est = estimate(e, &prefix, &policy, lqr.gamma())?;
-                                Ok((est.jacobian, est.stderr))
-                            })
-                            .collect::<Result<Vec<_>>>()
-                    })
-                    .collect::<Result<Vec<_>>>();
-                progress.tick();
-                out
-            })
-            .collect::<Result<Vec<_>>>()?;
-        for (ni, &n) in grid.episodes.iter().enumerate() {
-            for (ei, &e) in Estimator::ALL.iter().enumerate() {
+        let of_dim: Vec<&EstimatorCell> = cells.iter().copied().filter(|c| c.dim == dim).collect();
+        for &n in &grid.episodes {
+            for &e in &Estimator::ALL {
                 let (target, target_name) = if e == Estimator::Enac {
                     (&enac_target, "x* (eNAC population slope)")
                 } else {
                     (&exact, "exact finite-horizon D^T")
                 };
-                let samples: Vec<&Sample> =
-                    cells.iter().map(|c| &c[ni][ei]).collect();
-                rows.push(summarize(dim, n, e, target, target_name, &samples));
+                let samples: Vec<Sample> = of_dim
+                    .iter()
+                    .filter_map(|c| {
+                        c.estimates
+                            .iter()
+                            .find(|r| r.episodes == n && r.estimator == e)
+                    })
+                    .map(|r| {
+                        (
+                            from_row_major(dim, &r.jacobian),
+                            r.stderr.as_deref().map(|v| from_row_major(dim, v)),
+                        )
+                    })
+                    .collect();
+                if samples.len() < 2 {
+                    continue;
+                }
+                let refs: Vec<&Sample> = samples.iter().collect();
+                rows.push(summarize(dim, n, e, target, target_name, &refs));
             }
         }
     }
-    progress.finish();
     Ok(rows)
+}
+
+/// Runs the grid (parallel over (dimension, dataset) cells; results in cell order).
+pub fn run(grid: &EstimatorGrid, progress: &dyn Progress) -> Result<Vec<EstimatorRow>> {
+    progress.start((grid.dims.len() * grid.datasets) as u64);
+    let keys: Vec<(usize, usize)> = grid
+        .dims
+        .iter()
+        .flat_map(|&d| (0..grid.datasets).map(move |k| (d, k)))
+        .collect();
+    let cells = keys
+        .par_iter()
+        .map(|&(d, k)| {
+            let c = run_cell(grid, d, k);
+            progress.tick();
+            c
+        })
+        .collect::<Result<Vec<_>>>()?;
+    progress.finish();
+    summarize_cells(grid, &cells.iter().collect::<Vec<_>>())
 }
 
 fn summarize(

@@ -5,13 +5,35 @@
 //! plots, and the `girl` binary. This is the only crate that writes files; its library code still
 //! never prints (progress goes through the [`Progress`] observer, drawn by binaries).
 //!
-//! Experiments available so far:
+//! Experiments (settings.md §7), each a module with its configuration, its per-cell computation,
+//! its aggregation into CSV, figures and a report section:
+//! - [`fig1`]: the 2-D Pareto frontier and the eNAC-PGIRL planes for 10/100/1000 trajectories;
+//! - [`fig2`]: the `L∞` weight error of PGIRL and GIRL against the number of episodes, exact
+//!   expert, dimensions 2/5/10/20, five estimators;
+//! - [`table1`]: computational times in 5-D (PGIRL, fast GIRL, paper-faithful GIRL);
+//! - [`fig3`]: the 1-D LQR with an MLE-fitted expert (linear, polynomial, RBF means);
 //! - [`estimators`]: bias and standard error of the five policy-gradient estimators against the
 //!   exact finite-horizon LQR gradient (a check of the foundation, not a figure of the paper).
+//!
+//! [`grid`] declares the cells of a run in a stable order and runs them in parallel (results in
+//! cell order, seeds from each cell's random factors); [`shard`] splits a grid over machines
+//! (append-only JSONL per shard, resumable, merged back byte-identically); [`report`] turns the
+//! cell records into every output file.
 
 pub mod estimators;
+pub mod fig1;
+pub mod fig2;
+pub mod fig3;
+pub mod grid;
+pub mod plot;
 pub mod policy_file;
 pub mod provenance;
+pub mod report;
+pub mod shard;
+pub mod stats;
+pub mod table1;
+#[cfg(test)]
+mod tests;
 
 use std::path::PathBuf;
 
@@ -25,6 +47,31 @@ pub enum ExperimentError {
     /// A gradient estimate failed.
     #[error(transparent)]
     Gradient(#[from] girl_gradient::GradientError),
+    /// An IRL solver failed.
+    #[error(transparent)]
+    Solve(#[from] girl_solve::SolveError),
+    /// A policy fit failed.
+    #[error(transparent)]
+    Policy(#[from] girl_policy::PolicyError),
+    /// A dataset operation failed.
+    #[error(transparent)]
+    Mdp(#[from] girl_mdp::MdpError),
+    /// Drawing a figure failed.
+    #[error("{path}: drawing failed: {message}")]
+    Plot {
+        /// The figure file.
+        path: PathBuf,
+        /// What the plotting backend said.
+        message: String,
+    },
+    /// A shard file is malformed or belongs to another grid.
+    #[error("{path}: {message}")]
+    Shard {
+        /// The shard file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// Reading or writing a result file failed.
     #[error("{path}: {source}")]
     Io {

@@ -1,0 +1,662 @@
+//! Table 1 (settings.md §7.3): computational time in the 5-D LQR.
+//!
+//! The fixed expert weights `ω_E = (0.0188, 0.2683, 0.0816, 0.5197, 0.1116)` of the original
+//! timing run, 10 datasets per `N ∈ {10, 100, 1000}` (prefixes of one 1000-episode dataset), the
+//! five estimators, and three algorithms: PGIRL, fast GIRL (the QP on the cached `D`) and
+//! paper-faithful GIRL (Nelder–Mead re-estimating the gradient at every evaluation, at most 500
+//! evaluations). Time is wall clock from "dataset in memory" to "weights returned" (gradient
+//! estimation plus solve; no data generation, no I/O), measured single-threaded with no other
+//! cell running (Table 1 cells are [exclusive](crate::grid::CellKey::exclusive)).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use girl_envs::Lqr;
+use girl_gradient::{Estimator, jacobian};
+use girl_solve::{GeneralGirl, LinearReward};
+use serde::{Deserialize, Serialize};
+
+use crate::estimators::cell_seed;
+use crate::fig2::{estimator_color, solve};
+use crate::grid::{Algorithm, check_episodes, estimator_name, estimator_names};
+use crate::plot::{LogPanel, PALETTE, Point, Series, write_log_panels};
+use crate::stats::{csv_num, linf, summarize};
+use crate::{ExperimentError, Result};
+
+/// Experiment tag of Table 1 in cell seeds.
+pub const SEED_TAG: u64 = 0x7A1;
+
+/// The paper's Table 1, PGIRL: mean ± sd seconds for N = 10, 100, 1000 (rows) and R, RB, G, GB,
+/// eNAC (columns), on the authors' machine.
+pub const PAPER_PGIRL: [[(f64, f64); 5]; 3] = [
+    [
+        (0.031, 0.011),
+        (0.020, 0.0011),
+        (0.020, 0.002),
+        (0.021, 0.002),
+        (0.037, 0.009),
+    ],
+    [
+        (0.173, 0.007),
+        (0.168, 0.001),
+        (0.166, 0.003),
+        (0.170, 0.003),
+        (0.179, 0.003),
+    ],
+    [
+        (1.664, 0.006),
+        (1.655, 0.011),
+        (1.655, 0.031),
+        (1.683, 0.005),
+        (1.640, 0.038),
+    ],
+];
+
+/// The paper's Table 1, GIRL (NLopt, at most 500 evaluations): mean ± sd seconds, same layout.
+pub const PAPER_GIRL: [[(f64, f64); 5]; 3] = [
+    [(10.1, 1.5), (8.4, 1.1), (46.1, 6.2), (8.0, 1.3), (3.2, 0.3)],
+    [
+        (74.0, 19.8),
+        (70.2, 9.8),
+        (249.7, 73.6),
+        (50.4, 3.3),
+        (32.0, 6.5),
+    ],
+    [
+        (971.4, 270.0),
+        (472.7, 25.2),
+        (3613.0, 1128.2),
+        (498.6, 32.5),
+        (257.4, 14.7),
+    ],
+];
+
+/// The paper's number for `(algorithm, N, estimator)`, if it reported one.
+pub fn paper_time(algorithm: Algorithm, episodes: usize, e: Estimator) -> Option<(f64, f64)> {
+    let row = [10, 100, 1000].iter().position(|&n| n == episodes)?;
+    let col = Estimator::ALL.iter().position(|&x| x == e)?;
+    match algorithm {
+        Algorithm::Pgirl => Some(PAPER_PGIRL[row][col]),
+        Algorithm::GirlPaper => Some(PAPER_GIRL[row][col]),
+        Algorithm::Girl => None,
+    }
+}
+
+/// The configuration of Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Table1Config {
+    /// The expert's weights (5 entries).
+    pub weights: Vec<f64>,
+    /// Datasets (timed runs) per configuration.
+    pub datasets: usize,
+    /// Episode counts, increasing.
+    pub episodes: Vec<usize>,
+    /// Estimators.
+    #[serde(with = "estimator_names")]
+    pub estimators: Vec<Estimator>,
+    /// Algorithms.
+    pub algorithms: Vec<Algorithm>,
+    /// Evaluation cap of paper-faithful GIRL (500).
+    pub max_evaluations: usize,
+    /// Standard deviation of the expert's Gaussian.
+    pub expert_std: f64,
+}
+
+impl Table1Config {
+    /// Settings.md §7.3: 10 datasets, N ∈ {10, 100, 1000}, five estimators, three algorithms,
+    /// 500 evaluations.
+    pub fn full() -> Self {
+        Self {
+            weights: crate::estimators::expert_weights(5),
+            datasets: 10,
+            episodes: vec![10, 100, 1000],
+            estimators: Estimator::ALL.to_vec(),
+            algorithms: vec![Algorithm::Pgirl, Algorithm::Girl, Algorithm::GirlPaper],
+            max_evaluations: 500,
+            expert_std: 1.0,
+        }
+    }
+
+    /// The reduced grid: 2 datasets, N ∈ {10, 100}.
+    pub fn quick() -> Self {
+        Self {
+            datasets: 2,
+            episodes: vec![10, 100],
+            ..Self::full()
+        }
+    }
+
+    /// Checks the configuration.
+    pub fn validate(&self) -> Result<()> {
+        check_episodes("table1", &self.episodes, 2)?;
+        if self.weights.is_empty()
+            || self.datasets == 0
+            || self.estimators.is_empty()
+            || self.algorithms.is_empty()
+            || self.max_evaluations <= self.weights.len()
+            || !(self.expert_std > 0.0)
+        {
+            return Err(ExperimentError::Config(
+                "table1: needs weights, datasets, estimators, algorithms, more evaluations than \
+                 weights and a positive expert standard deviation"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One timed run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Table1Run {
+    /// Episodes.
+    pub episodes: usize,
+    /// Estimator.
+    #[serde(with = "estimator_name")]
+    pub estimator: Estimator,
+    /// Algorithm.
+    pub algorithm: Algorithm,
+    /// Wall-clock seconds from dataset in memory to weights returned.
+    pub seconds: f64,
+    /// `ω̂`.
+    pub weights: Option<Vec<f64>>,
+    /// `‖ω̂ − ω_E‖_∞`.
+    pub error: Option<f64>,
+    /// Objective evaluations (paper-faithful GIRL only).
+    pub evaluations: Option<usize>,
+    /// Whether the evaluation cap was hit (paper-faithful GIRL only).
+    pub cap_hit: Option<bool>,
+    /// Why it failed.
+    pub failure: Option<String>,
+}
+
+/// The output of one Table 1 cell (one dataset).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Table1Cell {
+    /// The machine that measured it.
+    pub machine: String,
+    /// The 1-minute load average when the cell started (`/proc/loadavg`), if readable: other
+    /// processes on the machine inflate wall-clock times.
+    pub load_average: Option<f64>,
+    /// Every (episodes, estimator, algorithm), in that nesting order.
+    pub runs: Vec<Table1Run>,
+}
+
+/// Simulates dataset `k`, then times every (episodes, estimator, algorithm) on its prefixes.
+pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell> {
+    let dim = cfg.weights.len();
+    let lqr = Lqr::paper(dim)?;
+    let policy = lqr.expert_policy(&cfg.weights, cfg.expert_std)?;
+    let n_max = *cfg.episodes.last().expect("validated");
+    let data = lqr.simulate(&policy, n_max, cell_seed(master, &[SEED_TAG, k as u64]))?;
+    let gamma = lqr.gamma();
+    let load_average = crate::provenance::load_average();
+    let mut runs = Vec::new();
+    for &n in &cfg.episodes {
+        let prefix = data.prefix(n)?;
+        for &estimator in &cfg.estimators {
+            for &algorithm in &cfg.algorithms {
+                let start = Instant::now();
+                let (result, evaluations, cap_hit) = match algorithm {
+                    Algorithm::Pgirl | Algorithm::Girl => {
+                        let r = jacobian(estimator, &prefix, &policy, gamma)
+                            .map_err(|e| e.to_string())
+                            .and_then(|d| solve(algorithm, &d, &prefix));
+                        (r, None, None)
+                    }
+                    Algorithm::GirlPaper => {
+                        match GeneralGirl::new(estimator, gamma)
+                            .max_evaluations(cfg.max_evaluations)
+                            .solve(&prefix, &policy, &LinearReward::of(&prefix))
+                        {
+                            Ok(r) => (
+                                Ok(r.weights),
+                                Some(r.diagnostics.evaluations),
+                                Some(r.diagnostics.cap_hit),
+                            ),
+                            Err(e) => (Err(e.to_string()), None, None),
+                        }
+                    }
+                };
+                let seconds = start.elapsed().as_secs_f64();
+                runs.push(match result {
+                    Ok(weights) => Table1Run {
+                        episodes: n,
+                        estimator,
+                        algorithm,
+                        seconds,
+                        error: Some(linf(&weights, &cfg.weights)),
+                        weights: Some(weights),
+                        evaluations,
+                        cap_hit,
+                        failure: None,
+                    },
+                    Err(f) => Table1Run {
+                        episodes: n,
+                        estimator,
+                        algorithm,
+                        seconds,
+                        weights: None,
+                        error: None,
+                        evaluations: None,
+                        cap_hit: None,
+                        failure: Some(f),
+                    },
+                });
+            }
+        }
+    }
+    Ok(Table1Cell {
+        machine: crate::provenance::machine_description(),
+        load_average,
+        runs,
+    })
+}
+
+/// One entry of Table 1.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table1Row {
+    /// Episodes.
+    pub episodes: usize,
+    /// Estimator.
+    pub estimator: Estimator,
+    /// Algorithm.
+    pub algorithm: Algorithm,
+    /// Successful runs.
+    pub runs: usize,
+    /// Failed runs.
+    pub failures: usize,
+    /// Median seconds.
+    pub median_s: Option<f64>,
+    /// Mean seconds.
+    pub mean_s: Option<f64>,
+    /// Standard deviation of the seconds.
+    pub sd_s: Option<f64>,
+    /// Mean evaluations (paper-faithful GIRL).
+    pub mean_evaluations: Option<f64>,
+    /// Runs that hit the evaluation cap.
+    pub cap_hits: usize,
+    /// Median seconds per evaluation (paper-faithful GIRL).
+    pub median_s_per_evaluation: Option<f64>,
+    /// Mean `L∞` error of the weights.
+    pub mean_error: Option<f64>,
+    /// Paper-faithful GIRL only: the largest `‖ω_paper − ω_fast‖_∞` over the datasets (the
+    /// fast mode on the same data; settings.md §5 expects ≤ 1e-6 when the search converged).
+    pub max_gap_to_fast: Option<f64>,
+    /// Paper-faithful GIRL only: runs within 1e-6 of the fast mode.
+    pub runs_matching_fast: usize,
+}
+
+/// Aggregates the cells.
+pub fn aggregate(cfg: &Table1Config, cells: &[&Table1Cell]) -> Vec<Table1Row> {
+    let mut rows = Vec::new();
+    for &n in &cfg.episodes {
+        for &estimator in &cfg.estimators {
+            for &algorithm in &cfg.algorithms {
+                let runs: Vec<&Table1Run> = cells
+                    .iter()
+                    .filter_map(|c| {
+                        c.runs.iter().find(|r| {
+                            r.episodes == n && r.estimator == estimator && r.algorithm == algorithm
+                        })
+                    })
+                    .collect();
+                let ok: Vec<&&Table1Run> = runs.iter().filter(|r| r.failure.is_none()).collect();
+                let secs: Vec<f64> = ok.iter().map(|r| r.seconds).collect();
+                let t = summarize(&secs);
+                let evals: Vec<f64> = ok
+                    .iter()
+                    .filter_map(|r| r.evaluations.map(|e| e as f64))
+                    .collect();
+                let per_eval: Vec<f64> = ok
+                    .iter()
+                    .filter_map(|r| r.evaluations.map(|e| r.seconds / e.max(1) as f64))
+                    .collect();
+                let errs: Vec<f64> = ok.iter().filter_map(|r| r.error).collect();
+                let gaps: Vec<f64> = if algorithm == Algorithm::GirlPaper {
+                    cells
+                        .iter()
+                        .filter_map(|c| {
+                            let find = |a: Algorithm| {
+                                c.runs.iter().find(|r| {
+                                    r.episodes == n && r.estimator == estimator && r.algorithm == a
+                                })
+                            };
+                            let paper = find(Algorithm::GirlPaper)?.weights.as_ref()?;
+                            let fast = find(Algorithm::Girl)?.weights.as_ref()?;
+                            Some(linf(paper, fast))
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                };
+                rows.push(Table1Row {
+                    episodes: n,
+                    estimator,
+                    algorithm,
+                    runs: ok.len(),
+                    failures: runs.len() - ok.len(),
+                    median_s: t.map(|t| t.median),
+                    mean_s: t.map(|t| t.mean),
+                    sd_s: t.map(|t| t.sd),
+                    mean_evaluations: summarize(&evals).map(|s| s.mean),
+                    cap_hits: ok.iter().filter(|r| r.cap_hit == Some(true)).count(),
+                    median_s_per_evaluation: summarize(&per_eval).map(|s| s.median),
+                    mean_error: summarize(&errs).map(|s| s.mean),
+                    max_gap_to_fast: summarize(&gaps).map(|s| s.max),
+                    runs_matching_fast: gaps.iter().filter(|g| **g <= 1e-6).count(),
+                });
+            }
+        }
+    }
+    rows
+}
+
+/// `table1.csv`: our times and, in separate columns, the paper's.
+pub fn to_csv(rows: &[Table1Row]) -> String {
+    let mut s = String::from(
+        "episodes,estimator,algorithm,runs,failures,median_s,mean_s,sd_s,mean_evaluations,cap_hits,median_s_per_evaluation,mean_linf_error,max_linf_gap_to_fast_girl,paper_mean_s,paper_sd_s\n",
+    );
+    for r in rows {
+        let paper = paper_time(r.algorithm, r.episodes, r.estimator);
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.episodes,
+            r.estimator.short_name(),
+            r.algorithm.name(),
+            r.runs,
+            r.failures,
+            csv_num(r.median_s),
+            csv_num(r.mean_s),
+            csv_num(r.sd_s),
+            csv_num(r.mean_evaluations),
+            r.cap_hits,
+            csv_num(r.median_s_per_evaluation),
+            csv_num(r.mean_error),
+            csv_num(r.max_gap_to_fast),
+            csv_num(paper.map(|p| p.0)),
+            csv_num(paper.map(|p| p.1)),
+        );
+    }
+    s
+}
+
+/// `table1_runs.csv`: every timed run.
+pub fn runs_csv(cells: &[&Table1Cell]) -> String {
+    let mut s = String::from(
+        "dataset,episodes,estimator,algorithm,seconds,evaluations,cap_hit,linf_error,failure\n",
+    );
+    for (k, c) in cells.iter().enumerate() {
+        for r in &c.runs {
+            let _ = writeln!(
+                s,
+                "{k},{},{},{},{},{},{},{},{}",
+                r.episodes,
+                r.estimator.short_name(),
+                r.algorithm.name(),
+                csv_num(Some(r.seconds)),
+                r.evaluations.map(|e| e.to_string()).unwrap_or_default(),
+                r.cap_hit.map(|e| e.to_string()).unwrap_or_default(),
+                csv_num(r.error),
+                r.failure
+                    .as_deref()
+                    .map(|f| format!("\"{}\"", f.replace('"', "'")))
+                    .unwrap_or_default()
+            );
+        }
+    }
+    s
+}
+
+/// Writes `table1.svg/png`: median time against N (log-log), one panel per algorithm.
+pub fn plot(cfg: &Table1Config, rows: &[Table1Row], out: &Path) -> Result<Vec<PathBuf>> {
+    let panels: Vec<LogPanel> = cfg
+        .algorithms
+        .iter()
+        .map(|&a| LogPanel {
+            title: match a {
+                Algorithm::Girl => "GIRL (fast: QP on the cached D)".to_string(),
+                _ => a.label().to_string(),
+            },
+            x_label: "episodes N".into(),
+            y_label: "median seconds".into(),
+            series: cfg
+                .estimators
+                .iter()
+                .map(|&e| Series {
+                    label: e.paper_label().into(),
+                    color: PALETTE[estimator_color(e)],
+                    dashed: false,
+                    points: rows
+                        .iter()
+                        .filter(|r| r.algorithm == a && r.estimator == e)
+                        .filter_map(|r| {
+                            Some(Point {
+                                x: r.episodes as f64,
+                                y: r.median_s?,
+                                err: 0.0,
+                            })
+                        })
+                        .collect(),
+                })
+                .collect(),
+        })
+        .collect();
+    write_log_panels(
+        &out.join("table1"),
+        "Table 1: time from dataset in memory to weights, 5-D LQR, single-threaded",
+        &panels,
+    )
+}
+
+fn fmt_s(x: Option<f64>) -> String {
+    match x {
+        Some(v) if v >= 100.0 => format!("{v:.0}"),
+        Some(v) if v >= 1.0 => format!("{v:.2}"),
+        Some(v) if v >= 1e-3 => format!("{:.2} ms", v * 1e3),
+        Some(v) => format!("{:.1} µs", v * 1e6),
+        None => "n/a".into(),
+    }
+}
+
+fn fmt_mean_sd(m: Option<f64>, sd: Option<f64>) -> String {
+    match (m, sd) {
+        (Some(m), Some(sd)) => format!("{} ± {}", fmt_s(Some(m)), fmt_s(Some(sd))),
+        _ => "n/a".into(),
+    }
+}
+
+/// The report section; `machines` lists the machines that measured the cells.
+pub fn report_section(
+    cfg: &Table1Config,
+    rows: &[Table1Row],
+    machines: &[String],
+    load: Option<(f64, f64)>,
+) -> String {
+    let mut s = String::from("## Table 1: computational time, 5-D LQR (settings.md §7.3)\n\n");
+    let _ = writeln!(
+        s,
+        "ω_E = ({}); {} datasets per N (one timed run each), single-threaded, no other work \
+         running; time = wall clock from dataset in memory to weights (gradient estimation + \
+         solve). Measured on: {}. The columns headed **paper** are the paper's Table 1 (mean ± \
+         sd, on the authors' 2015 machine, GIRL through NLopt COBYLA); every other column is \
+         ours.{} Numbers `table1.csv`, every run `table1_runs.csv`, plot `table1.svg/png`.\n",
+        cfg.weights
+            .iter()
+            .map(|w| w.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        cfg.datasets,
+        if machines.is_empty() {
+            "unknown".to_string()
+        } else {
+            machines.join("; ")
+        },
+        match load {
+            Some((lo, hi)) => format!(
+                " The machine's 1-minute load average when the timed cells started was \
+                 {lo:.1}–{hi:.1}: a load above the core count means other processes competed \
+                 for the CPU and inflated the wall-clock times (the medians are the robust \
+                 figures)."
+            ),
+            None => String::new(),
+        }
+    );
+    let find = |n: usize, e: Estimator, a: Algorithm| {
+        rows.iter()
+            .find(|r| r.episodes == n && r.estimator == e && r.algorithm == a)
+    };
+    let has = |a| cfg.algorithms.contains(&a);
+    s.push_str(
+        "| N | estimator | PGIRL median | PGIRL mean ± sd | **paper** PGIRL | paper-faithful GIRL \
+         median | mean ± sd | evaluations (cap hits) | time per evaluation | **paper** GIRL |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for &n in &cfg.episodes {
+        for &e in &cfg.estimators {
+            let p = find(n, e, Algorithm::Pgirl).filter(|_| has(Algorithm::Pgirl));
+            let g = find(n, e, Algorithm::GirlPaper).filter(|_| has(Algorithm::GirlPaper));
+            let paper = |a| {
+                paper_time(a, n, e)
+                    .map(|(m, sd)| format!("{m} ± {sd}"))
+                    .unwrap_or_else(|| "—".into())
+            };
+            let _ = writeln!(
+                s,
+                "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                e.paper_label(),
+                fmt_s(p.and_then(|r| r.median_s)),
+                fmt_mean_sd(p.and_then(|r| r.mean_s), p.and_then(|r| r.sd_s)),
+                paper(Algorithm::Pgirl),
+                fmt_s(g.and_then(|r| r.median_s)),
+                fmt_mean_sd(g.and_then(|r| r.mean_s), g.and_then(|r| r.sd_s)),
+                g.and_then(|r| r.mean_evaluations)
+                    .map(|v| format!("{v:.0} ({})", g.map_or(0, |r| r.cap_hits)))
+                    .unwrap_or_else(|| "n/a".into()),
+                fmt_s(g.and_then(|r| r.median_s_per_evaluation)),
+                paper(Algorithm::GirlPaper),
+            );
+        }
+    }
+    if has(Algorithm::Girl) {
+        s.push_str(
+            "\nFast GIRL (the simplex QP on the cached D; not in the paper), ours:\n\n\
+             | N | estimator | median | mean ± sd |\n|---|---|---|---|\n",
+        );
+        for &n in &cfg.episodes {
+            for &e in &cfg.estimators {
+                let r = find(n, e, Algorithm::Girl);
+                let _ = writeln!(
+                    s,
+                    "| {n} | {} | {} | {} |",
+                    e.paper_label(),
+                    fmt_s(r.and_then(|r| r.median_s)),
+                    fmt_mean_sd(r.and_then(|r| r.mean_s), r.and_then(|r| r.sd_s))
+                );
+            }
+        }
+    }
+    // The finding: PGIRL beats GIRL everywhere, by more than two orders of magnitude.
+    if has(Algorithm::Pgirl) && has(Algorithm::GirlPaper) {
+        let ratios: Vec<(usize, Estimator, f64)> = cfg
+            .episodes
+            .iter()
+            .flat_map(|&n| cfg.estimators.iter().map(move |&e| (n, e)))
+            .filter_map(|(n, e)| {
+                let p = find(n, e, Algorithm::Pgirl)?.median_s?;
+                let g = find(n, e, Algorithm::GirlPaper)?.median_s?;
+                Some((n, e, g / p))
+            })
+            .collect();
+        if let (Some(lo), Some(hi)) = (
+            ratios.iter().min_by(|a, b| a.2.total_cmp(&b.2)),
+            ratios.iter().max_by(|a, b| a.2.total_cmp(&b.2)),
+        ) {
+            let faster_everywhere = ratios.iter().all(|r| r.2 > 1.0);
+            let hundred = ratios.iter().all(|r| r.2 > 100.0);
+            let _ = writeln!(
+                s,
+                "\n*Paper: PGIRL is faster than GIRL in every configuration, by more than two \
+                 orders of magnitude.* Ours (median paper-faithful GIRL / median PGIRL): from \
+                 {:.0}× (N = {}, {}) to {:.0}× (N = {}, {}); PGIRL is faster in {} and by more \
+                 than 100× in {} configurations: {}.",
+                lo.2,
+                lo.0,
+                lo.1.paper_label(),
+                hi.2,
+                hi.0,
+                hi.1.paper_label(),
+                if faster_everywhere { "all" } else { "not all" },
+                if hundred { "all" } else { "not all" },
+                if faster_everywhere && hundred {
+                    "**confirmed**"
+                } else if faster_everywhere {
+                    "**partly confirmed** (faster everywhere, but not always by two orders of \
+                     magnitude)"
+                } else {
+                    "**not confirmed**"
+                }
+            );
+        }
+        let n_hi = *cfg.episodes.last().expect("validated");
+        if let Some(p) =
+            find(n_hi, Estimator::GpomdpBaseline, Algorithm::Pgirl).and_then(|r| r.median_s)
+        {
+            let _ = writeln!(
+                s,
+                "Absolute times are not comparable across machines and implementations: our GB \
+                 PGIRL at N = {n_hi} takes {}{}.",
+                fmt_s(Some(p)),
+                paper_time(Algorithm::Pgirl, n_hi, Estimator::GpomdpBaseline)
+                    .map(|(m, _)| format!(", the paper reports {m} s"))
+                    .unwrap_or_default()
+            );
+        }
+    }
+    let paper_rows: Vec<&Table1Row> = rows
+        .iter()
+        .filter(|r| r.algorithm == Algorithm::GirlPaper && r.max_gap_to_fast.is_some())
+        .collect();
+    if !paper_rows.is_empty() && has(Algorithm::Girl) {
+        let matching: usize = paper_rows.iter().map(|r| r.runs_matching_fast).sum();
+        let total: usize = paper_rows.iter().map(|r| r.runs).sum();
+        let worst = paper_rows
+            .iter()
+            .max_by(|a, b| {
+                a.max_gap_to_fast
+                    .unwrap_or(0.0)
+                    .total_cmp(&b.max_gap_to_fast.unwrap_or(0.0))
+            })
+            .expect("non-empty");
+        let _ = writeln!(
+            s,
+            "Paper-faithful and fast GIRL minimize the same objective on linear rewards; their \
+             weights agree within 1e-6 (L∞) in {matching} of {total} runs, the largest gap being \
+             {:.2e} (N = {}, {}){}.",
+            worst.max_gap_to_fast.unwrap_or(0.0),
+            worst.episodes,
+            worst.estimator.paper_label(),
+            if matching < total {
+                ": in the other runs the search stopped (on its spread test, or at the cap) \
+                 away from the QP's optimum, where settings.md §5 expects agreement to 1e-6 \
+                 whenever it stopped before the cap; the times above are for the search as \
+                 specified"
+            } else {
+                ""
+            }
+        );
+    }
+    let cap: usize = rows.iter().map(|r| r.cap_hits).sum();
+    let failures: usize = rows.iter().map(|r| r.failures).sum();
+    if cap > 0 || failures > 0 {
+        let _ = writeln!(
+            s,
+            "{cap} paper-faithful GIRL runs hit the evaluation cap of {}; {failures} runs failed.",
+            cfg.max_evaluations
+        );
+    }
+    s.push('\n');
+    s
+}
