@@ -258,6 +258,9 @@ pub fn preprocess_dataset(
     }
     let fm = faer::MatRef::from_row_major_slice(feats, n, q);
     let gm = fm.transpose() * fm;
+    // faer's product leaves the upper vector state dirty; the scalar loops below would pay
+    // the AVX/SSE transition penalty on every instruction (see `clear_simd_upper_state`).
+    crate::lspi::clear_simd_upper_state();
     let gram: Vec<f64> = (0..q * q).map(|k| gm[(k / q, k % q)]).collect(); // row-major
     let sumsq: Vec<f64> = (0..q).map(|r| gram[r * q + r]).collect();
 
