@@ -12,6 +12,8 @@
 //!   expert, dimensions 2/5/10/20, five estimators;
 //! - [`table1`]: computational times in 5-D (PGIRL, fast GIRL, paper-faithful GIRL);
 //! - [`fig3`]: the 1-D LQR with an MLE-fitted expert (linear, polynomial, RBF means);
+//! - [`fig4`]: mountain car, PGIRL against SCIRL, CSI, relative-entropy IRL and a classifier
+//!   (steps to goal of LSPI on each recovered reward against the number of expert transitions);
 //! - [`estimators`]: bias and standard error of the five policy-gradient estimators against the
 //!   exact finite-horizon LQR gradient (a check of the foundation, not a figure of the paper).
 //!
@@ -24,6 +26,7 @@ pub mod estimators;
 pub mod fig1;
 pub mod fig2;
 pub mod fig3;
+pub mod fig4;
 pub mod grid;
 pub mod plot;
 pub mod policy_file;
