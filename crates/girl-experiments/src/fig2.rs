@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use girl_envs::Lqr;
 use girl_gradient::{Estimator, jacobian};
 use girl_mdp::Dataset;
-use girl_solve::{Girl, Pgirl};
+use girl_solve::{FeatureSelection, Girl, Pgirl, PreprocessOptions, preprocess_dataset};
 use serde::{Deserialize, Serialize};
 
 use crate::estimators::cell_seed;
@@ -148,6 +148,27 @@ pub(crate) fn solve(
     }
 }
 
+/// [`solve`] with the data's feature selection computed beforehand (once per prefix, shared by
+/// every estimator and algorithm): the same weights as `solve_with_data`.
+pub(crate) fn solve_selected(
+    algorithm: Algorithm,
+    d: &faer::Mat<f64>,
+    selection: &FeatureSelection,
+    n_episodes: usize,
+) -> std::result::Result<Vec<f64>, String> {
+    match algorithm {
+        Algorithm::Pgirl => Pgirl::new()
+            .solve_with_selection(d, selection, Some(n_episodes))
+            .map(|r| r.weights)
+            .map_err(|e| e.to_string()),
+        Algorithm::Girl => Girl::new()
+            .solve_with_selection(d, selection)
+            .map(|r| r.weights)
+            .map_err(|e| e.to_string()),
+        Algorithm::GirlPaper => Err("paper-faithful GIRL needs the policy".into()),
+    }
+}
+
 /// Computes one cell: simulate, then every (episodes, estimator, algorithm).
 pub fn run_cell(cfg: &Fig2Config, master: u64, dim: usize, w: usize, k: usize) -> Result<Fig2Cell> {
     let lqr = Lqr::paper(dim)?;
@@ -158,12 +179,15 @@ pub fn run_cell(cfg: &Fig2Config, master: u64, dim: usize, w: usize, k: usize) -
     let mut runs = Vec::new();
     for &n in &cfg.episodes {
         let prefix = data.prefix(n)?;
+        let selection =
+            preprocess_dataset(&prefix, &PreprocessOptions::default()).map_err(|e| e.to_string());
         for &estimator in &cfg.estimators {
             let d = jacobian(estimator, &prefix, &policy, lqr.gamma());
             for &algorithm in &cfg.algorithms {
-                let result = match &d {
-                    Ok(d) => solve(algorithm, d, &prefix),
-                    Err(e) => Err(e.to_string()),
+                let result = match (&d, &selection) {
+                    (Ok(d), Ok(sel)) => solve_selected(algorithm, d, sel, n),
+                    (Err(e), _) => Err(e.to_string()),
+                    (_, Err(e)) => Err(e.clone()),
                 };
                 runs.push(match result {
                     Ok(weights) => Fig2Run {
@@ -620,13 +644,21 @@ fn findings(cfg: &Fig2Config, rows: &[Fig2Row], paired: &[PairedDifference]) -> 
                 )
             })
             .collect();
+        let at_lowest = significant.iter().filter(|p| p.episodes == n_lo).count();
         let _ = writeln!(
             s,
             "- *Paper: no significant difference among RB, GB and eNAC.* Ours, paired over the \
              same (weights, dataset) pairs: {} of {} comparisons (dimension × algorithm × N × \
-             estimator pair) differ by more than {threshold} standard errors{}.",
+             estimator pair) differ by more than {threshold} standard errors ({at_lowest} of \
+             them at N = {n_lo}): {}{}.",
             significant.len(),
             paired.len(),
+            if significant.is_empty() {
+                "**confirmed**"
+            } else {
+                "**not confirmed** for those comparisons, the three agree within \
+                 the threshold elsewhere"
+            },
             if listed.is_empty() {
                 String::new()
             } else {

@@ -16,7 +16,7 @@ use girl_gradient::{Estimator, jacobian};
 use girl_policy::{
     CovarianceFit, GaussianMle, GaussianRbfBasis, LinearBasis, MeanModel, PolynomialBasis,
 };
-use girl_solve::Pgirl;
+use girl_solve::{Pgirl, PreprocessOptions, preprocess_dataset};
 use serde::{Deserialize, Serialize};
 
 use crate::estimators::cell_seed;
@@ -205,6 +205,7 @@ pub fn run_cell(cfg: &Fig3Config, master: u64, w: usize, k: usize) -> Result<Fig
     let mut runs = Vec::new();
     for &n in &cfg.episodes {
         let prefix = data.prefix(n)?;
+        let selection = preprocess_dataset(&prefix, &PreprocessOptions::default())?;
         for &model in &cfg.models {
             let fit = GaussianMle::new(
                 model.mean_model()?,
@@ -217,7 +218,7 @@ pub fn run_cell(cfg: &Fig3Config, master: u64, w: usize, k: usize) -> Result<Fig
                         .map_err(|e| e.to_string())
                         .and_then(|d| {
                             Pgirl::new()
-                                .solve_with_data(&d, &prefix)
+                                .solve_with_selection(&d, &selection, Some(n))
                                 .map_err(|e| e.to_string())
                         })
                         .map(|r| r.weights),

@@ -478,8 +478,8 @@ pub fn report_section(
     let mut s = String::from("## Table 1: computational time, 5-D LQR (settings.md §7.3)\n\n");
     let _ = writeln!(
         s,
-        "ω_E = ({}); {} datasets per N (one timed run each), single-threaded, no other work \
-         running; time = wall clock from dataset in memory to weights (gradient estimation + \
+        "ω_E = ({}); {} datasets per N (one timed run each), single-threaded, no other cell \
+         of this run running; time = wall clock from dataset in memory to weights (gradient estimation + \
          solve). Measured on: {}. The columns headed **paper** are the paper's Table 1 (mean ± \
          sd, on the authors' 2015 machine, GIRL through NLopt COBYLA); every other column is \
          ours.{} Numbers `table1.csv`, every run `table1_runs.csv`, plot `table1.svg/png`.\n",
