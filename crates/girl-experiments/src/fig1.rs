@@ -234,7 +234,10 @@ pub fn plot(cfg: &Fig1Config, cell: &Fig1Cell, out: &Path) -> Result<Vec<PathBuf
     for (i, p) in cell.planes.iter().enumerate() {
         if let Some(w) = &p.weights {
             lines.push(XyLine {
-                label: format!("N = {}: ω̂ = ({:.4}, {:.4})", p.episodes, w[0], w[1]),
+                label: format!(
+                    "N = {}: PGIRL normal ({:.4}, {:.4})",
+                    p.episodes, w[0], w[1]
+                ),
                 color: colors[i % colors.len()],
                 dashed: false,
                 width: 2,

@@ -508,31 +508,50 @@ pub fn report_section(cfg: &Fig3Config, rows: &[Fig3Row]) -> String {
         && let Some(c) = curve(PolicyModel::Rbf5, Estimator::Enac)
     {
         let (lo, hi) = (c[0], c[c.len() - 1]);
-        let stalls = hi >= 0.5 * lo;
-        let others: Vec<String> = [Estimator::ReinforceBaseline, Estimator::GpomdpBaseline]
+        let baselines: Vec<(Estimator, Vec<f64>)> =
+            [Estimator::ReinforceBaseline, Estimator::GpomdpBaseline]
+                .iter()
+                .filter_map(|&e| Some((e, curve(PolicyModel::Rbf5, e)?)))
+                .collect();
+        let others: Vec<String> = baselines
             .iter()
-            .filter_map(|&e| {
-                let c = curve(PolicyModel::Rbf5, e)?;
-                Some(format!(
-                    "{} {:.4} → {:.4}",
+            .map(|(e, c)| {
+                format!(
+                    "{} {:.4} → {:.4}, ÷{:.1}",
                     e.paper_label(),
                     c[0],
-                    c[c.len() - 1]
-                ))
+                    c[c.len() - 1],
+                    c[0] / c[c.len() - 1]
+                )
             })
             .collect();
+        let best_other_factor = baselines
+            .iter()
+            .map(|(_, c)| c[0] / c[c.len() - 1])
+            .fold(f64::INFINITY, f64::min);
+        let worst_other_final = baselines
+            .iter()
+            .map(|(_, c)| c[c.len() - 1])
+            .fold(0.0f64, f64::max);
+        let factor = lo / hi;
+        let verdict = if hi >= 0.5 * lo {
+            "**confirmed**: it does not even halve its error"
+        } else if factor < 0.5 * best_other_factor && hi > 2.0 * worst_other_final {
+            "**partly confirmed**: eNAC does reduce its error, but far less than RB and GB, and \
+             ends more than twice as far from ω_E"
+        } else {
+            "**not confirmed**: eNAC's error falls like the others'"
+        };
         let _ = writeln!(
             s,
             "- *Paper: with the RBF model eNAC does not reduce its error even with 1,000 \
-             trajectories.* Ours: eNAC-RBF error {lo:.4} at N = {n_lo} → {hi:.4} at \
-             N = {n_hi} (against {}): {} (we call it a stall when the error at the largest N \
-             is at least half that at the smallest).",
-            others.join(", "),
-            if stalls {
-                "**confirmed**, it stalls"
-            } else {
-                "**not confirmed**, it keeps falling"
-            }
+             trajectories.* Ours: eNAC-RBF {} (÷{factor:.1} from N = {n_lo} to N = {n_hi}), \
+             against {}: {verdict}.",
+            c.iter()
+                .map(|v| format!("{v:.4}"))
+                .collect::<Vec<_>>()
+                .join(" → "),
+            others.join("; "),
         );
     }
     let failures: usize = rows.iter().map(|r| r.failures).sum();
