@@ -24,7 +24,7 @@ usage: cargo xtask reproduce [EXPERIMENT...] [--quick] [--out DIR] [--seed N] [-
                              [--threads N] [--no-progress]
        cargo xtask reproduce merge DIR_OR_FILE... [--out DIR]
 
-EXPERIMENT: all (default) | fig1 | fig2 | table1 | fig3 | estimators | fig4 (not reproduced yet)
+EXPERIMENT: all (default) | fig1 | fig2 | table1 | fig3 | estimators | fig4
   --quick        reduced grid (used by CI; well under a minute)
   --out DIR      output directory (default: results)
   --seed N       master seed (default: 2016)
@@ -130,7 +130,10 @@ fn parse(args: &[String]) -> Result<Options, String> {
     }
     for p in &positional {
         match p.as_str() {
-            "all" => opts.experiments.extend(Experiment::ALL),
+            "all" => {
+                opts.experiments.extend(Experiment::ALL);
+                opts.fig4 = true;
+            }
             "fig4" => opts.fig4 = true,
             name => opts.experiments.push(
                 Experiment::from_name(name)
@@ -140,6 +143,7 @@ fn parse(args: &[String]) -> Result<Options, String> {
     }
     if positional.is_empty() {
         opts.experiments.extend(Experiment::ALL);
+        opts.fig4 = true;
     }
     opts.experiments.sort();
     opts.experiments.dedup();
@@ -198,10 +202,9 @@ fn print_files(files: &[PathBuf]) {
 fn reproduce(opts: &Options) -> Result<(), String> {
     let start = Instant::now();
     let err = |e: girl_experiments::ExperimentError| e.to_string();
-    if opts.fig4 {
-        eprintln!(
-            "not reproduced yet: Fig. 4 (mountain car against SCIRL, CSI, REIRL, a classifier)"
-        );
+    if opts.experiments.is_empty() {
+        // Fig. 4 alone.
+        return reproduce_fig4(opts, None, start);
     }
     let spec = GridSpec::new(&opts.experiments, opts.seed, opts.quick);
     spec.validate().map_err(err)?;
@@ -224,6 +227,9 @@ fn reproduce(opts: &Options) -> Result<(), String> {
             "when every shard is done: cargo xtask reproduce merge {} --out DIR",
             opts.out.display()
         );
+        if opts.fig4 {
+            eprintln!("Fig. 4 is not sharded: run `cargo xtask reproduce fig4` on one machine");
+        }
         return Ok(());
     }
     let cells: Vec<_> = spec.cells().into_iter().enumerate().collect();
@@ -242,6 +248,52 @@ fn reproduce(opts: &Options) -> Result<(), String> {
         start.elapsed().as_secs_f64(),
         files.len(),
         opts.out.display()
+    );
+    print_files(&files);
+    if opts.fig4 {
+        return reproduce_fig4(opts, Some(provenance_text(&opts.out)), start);
+    }
+    Ok(())
+}
+
+/// The REPORT.md just written by the LQR run, to which the Fig. 4 section is appended.
+fn provenance_text(out: &std::path::Path) -> String {
+    std::fs::read_to_string(out.join("REPORT.md")).unwrap_or_default()
+}
+
+/// Fig. 4 (mountain car, settings.md §7.5 and §8): runs its own grid (not sharded), writes its
+/// CSV/SVG/PNG and appends its section to `REPORT.md` (`report` is the report so far, or `None`
+/// when Fig. 4 runs alone and the report starts with its own provenance header).
+fn reproduce_fig4(opts: &Options, report: Option<String>, start: Instant) -> Result<(), String> {
+    let err = |e: girl_experiments::ExperimentError| e.to_string();
+    let grid = if opts.quick {
+        girl_experiments::fig4::Fig4Grid::quick(opts.seed)
+    } else {
+        girl_experiments::fig4::Fig4Grid::full(opts.seed)
+    };
+    let t = Instant::now();
+    let progress = progress(opts)?;
+    let results = girl_experiments::fig4::run(&grid, progress.as_ref()).map_err(err)?;
+    let files = girl_experiments::fig4::write_outputs(&results, &opts.out).map_err(err)?;
+    let mut text = match report {
+        Some(r) => r,
+        None => {
+            let provenance = Provenance::collect(git_revision(), opts.seed, opts.quick);
+            format!(
+                "# Reproduction report\n\n{}",
+                provenance.markdown(start.elapsed().as_secs_f64())
+            )
+        }
+    };
+    text.push('\n');
+    text.push_str(&girl_experiments::fig4::report_section(&results));
+    let path = opts.out.join("REPORT.md");
+    std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+    eprintln!(
+        "Fig. 4 in {:.1} s; wrote {} files and appended its section to {}:",
+        t.elapsed().as_secs_f64(),
+        files.len(),
+        path.display()
     );
     print_files(&files);
     Ok(())
