@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use girl_experiments::grid::{DEFAULT_SEED, Experiment, GridSpec, run_cells};
 use girl_experiments::provenance::Provenance;
-use girl_experiments::report::{RunInfo, write_outputs};
+use girl_experiments::report::{ExtraSection, RunInfo, write_outputs};
 use girl_experiments::shard::{Shard, merge, run_shard};
 use girl_experiments::{NoProgress, Progress};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -202,10 +202,6 @@ fn print_files(files: &[PathBuf]) {
 fn reproduce(opts: &Options) -> Result<(), String> {
     let start = Instant::now();
     let err = |e: girl_experiments::ExperimentError| e.to_string();
-    if opts.experiments.is_empty() {
-        // Fig. 4 alone.
-        return reproduce_fig4(opts, None, start);
-    }
     let spec = GridSpec::new(&opts.experiments, opts.seed, opts.quick);
     spec.validate().map_err(err)?;
     let progress = progress(opts)?;
@@ -236,35 +232,45 @@ fn reproduce(opts: &Options) -> Result<(), String> {
     progress.start(cells.len() as u64);
     let records = run_cells(&spec, &cells, progress.as_ref(), &|_| Ok(())).map_err(err)?;
     progress.finish();
+    if !cells.is_empty() {
+        eprintln!(
+            "{} cells in {:.1} s",
+            records.len(),
+            start.elapsed().as_secs_f64()
+        );
+    }
+    let mut extra_sections = Vec::new();
+    let mut fig4_files = Vec::new();
+    if opts.fig4 {
+        let (section, files) = reproduce_fig4(opts, progress.as_ref())?;
+        extra_sections.push(section);
+        fig4_files = files;
+    }
     let info = RunInfo {
         provenance: vec![provenance],
         elapsed_s: Some(start.elapsed().as_secs_f64()),
         shards: 1,
+        extra_sections,
     };
-    let files = write_outputs(&spec, &records, &opts.out, &info).map_err(err)?;
+    let mut files = write_outputs(&spec, &records, &opts.out, &info).map_err(err)?;
+    files.extend(fig4_files);
+    files.sort();
     eprintln!(
-        "{} cells in {:.1} s; wrote {} files into {}:",
-        records.len(),
+        "done in {:.1} s; wrote {} files into {}:",
         start.elapsed().as_secs_f64(),
         files.len(),
         opts.out.display()
     );
     print_files(&files);
-    if opts.fig4 {
-        return reproduce_fig4(opts, Some(provenance_text(&opts.out)), start);
-    }
     Ok(())
 }
 
-/// The REPORT.md just written by the LQR run, to which the Fig. 4 section is appended.
-fn provenance_text(out: &std::path::Path) -> String {
-    std::fs::read_to_string(out.join("REPORT.md")).unwrap_or_default()
-}
-
-/// Fig. 4 (mountain car, settings.md §7.5 and §8): runs its own grid (not sharded), writes its
-/// CSV/SVG/PNG and appends its section to `REPORT.md` (`report` is the report so far, or `None`
-/// when Fig. 4 runs alone and the report starts with its own provenance header).
-fn reproduce_fig4(opts: &Options, report: Option<String>, start: Instant) -> Result<(), String> {
+/// Fig. 4 (mountain car, settings.md §7.5 and §8): runs its own grid (one machine, not sharded)
+/// and writes its CSV/SVG/PNG; returns its report section and files.
+fn reproduce_fig4(
+    opts: &Options,
+    progress: &dyn Progress,
+) -> Result<(ExtraSection, Vec<PathBuf>), String> {
     let err = |e: girl_experiments::ExperimentError| e.to_string();
     let grid = if opts.quick {
         girl_experiments::fig4::Fig4Grid::quick(opts.seed)
@@ -272,31 +278,16 @@ fn reproduce_fig4(opts: &Options, report: Option<String>, start: Instant) -> Res
         girl_experiments::fig4::Fig4Grid::full(opts.seed)
     };
     let t = Instant::now();
-    let progress = progress(opts)?;
-    let results = girl_experiments::fig4::run(&grid, progress.as_ref()).map_err(err)?;
+    let results = girl_experiments::fig4::run(&grid, progress).map_err(err)?;
     let files = girl_experiments::fig4::write_outputs(&results, &opts.out).map_err(err)?;
-    let mut text = match report {
-        Some(r) => r,
-        None => {
-            let provenance = Provenance::collect(git_revision(), opts.seed, opts.quick);
-            format!(
-                "# Reproduction report\n\n{}",
-                provenance.markdown(start.elapsed().as_secs_f64())
-            )
-        }
-    };
-    text.push('\n');
-    text.push_str(&girl_experiments::fig4::report_section(&results));
-    let path = opts.out.join("REPORT.md");
-    std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
-    eprintln!(
-        "Fig. 4 in {:.1} s; wrote {} files and appended its section to {}:",
-        t.elapsed().as_secs_f64(),
-        files.len(),
-        path.display()
-    );
-    print_files(&files);
-    Ok(())
+    eprintln!("Fig. 4 in {:.1} s", t.elapsed().as_secs_f64());
+    Ok((
+        ExtraSection {
+            name: "fig4".into(),
+            markdown: girl_experiments::fig4::report_section(&results),
+        },
+        files,
+    ))
 }
 
 fn merge_shards(opts: &Options, inputs: &[PathBuf]) -> Result<(), String> {
@@ -306,6 +297,7 @@ fn merge_shards(opts: &Options, inputs: &[PathBuf]) -> Result<(), String> {
         provenance: merged.provenance.clone(),
         elapsed_s: None,
         shards: merged.shards,
+        extra_sections: Vec::new(),
     };
     let files = write_outputs(&merged.spec, &merged.records, &opts.out, &info).map_err(err)?;
     eprintln!(

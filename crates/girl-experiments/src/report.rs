@@ -26,6 +26,18 @@ pub struct RunInfo {
     pub elapsed_s: Option<f64>,
     /// Number of shards the records were merged from (1 for a single-machine run).
     pub shards: usize,
+    /// Sections computed outside the grid (Fig. 4, which runs on one machine), appended after
+    /// the grid's sections in this order.
+    pub extra_sections: Vec<ExtraSection>,
+}
+
+/// A report section computed outside the grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExtraSection {
+    /// The experiment's command-line name (e.g. `fig4`).
+    pub name: String,
+    /// Its Markdown, starting with a `##` heading.
+    pub markdown: String,
 }
 
 /// The first line of `cells.jsonl`: the grid the records belong to.
@@ -199,11 +211,14 @@ pub fn write_outputs(
         "\nEvery number below was computed by this run. The paper's findings are quoted in \
          italics and its numbers appear only in the Table 1 columns headed **paper**.\n",
     );
-    for s in &sections {
+    for s in sections
+        .iter()
+        .chain(info.extra_sections.iter().map(|e| &e.markdown))
+    {
         report.push('\n');
         report.push_str(s);
     }
-    report.push_str(&not_reproduced(spec));
+    report.push_str(&not_reproduced(spec, info));
     put("REPORT.md", &report, &mut files)?;
     files.sort();
     Ok(files)
@@ -266,22 +281,27 @@ fn header(info: &RunInfo) -> String {
     s
 }
 
-fn not_reproduced(spec: &GridSpec) -> String {
+fn not_reproduced(spec: &GridSpec, info: &RunInfo) -> String {
     let selected = spec.experiments();
-    let mut s = String::from("\n## Not reproduced here\n\n");
-    s.push_str(
-        "- Fig. 4 (mountain car against SCIRL, CSI, REIRL and a classifier): not implemented by \
-         `cargo xtask reproduce` yet; no numbers are shown.\n",
-    );
+    let mut lines = Vec::new();
+    if !info.extra_sections.iter().any(|e| e.name == "fig4") {
+        lines.push(
+            "- fig4 (Fig. 4, mountain car): not in this run; `cargo xtask reproduce fig4` \
+             computes it on one machine (it is not sharded)."
+                .to_string(),
+        );
+    }
     for e in Experiment::ALL {
         if !selected.contains(&e) {
-            let _ = writeln!(
-                s,
+            lines.push(format!(
                 "- {}: not selected in this run (`cargo xtask reproduce {}`).",
                 e.name(),
                 e.name()
-            );
+            ));
         }
     }
-    s
+    if lines.is_empty() {
+        return String::new();
+    }
+    format!("\n## Not in this run\n\n{}\n", lines.join("\n"))
 }

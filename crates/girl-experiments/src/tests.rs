@@ -127,6 +127,7 @@ fn three_shards_merge_into_the_single_machine_results_byte_for_byte() {
         provenance: vec![provenance(&spec)],
         elapsed_s: Some(1.0),
         shards: 1,
+        extra_sections: Vec::new(),
     };
     let written = write_outputs(&spec, &records, &single_dir, &info).expect("outputs");
     for f in &written {
@@ -154,6 +155,7 @@ fn three_shards_merge_into_the_single_machine_results_byte_for_byte() {
             provenance: merged.provenance.clone(),
             elapsed_s: None,
             shards: merged.shards,
+            extra_sections: Vec::new(),
         },
     )
     .expect("merged outputs");
@@ -252,6 +254,7 @@ fn every_figure_is_written_as_svg_and_png() {
         provenance: vec![provenance(&spec)],
         elapsed_s: Some(1.0),
         shards: 1,
+        extra_sections: Vec::new(),
     };
     write_outputs(&spec, &records, &dir, &info).expect("outputs");
     for stem in [
