@@ -98,3 +98,44 @@ pub enum PolicyError {
     #[error("linear algebra failure: {0}")]
     Linalg(String),
 }
+
+/// Checks a parameter vector: length `expected`, every entry finite.
+pub(crate) fn check_params(expected: usize, theta: &[f64]) -> crate::Result<()> {
+    if theta.len() != expected {
+        return Err(PolicyError::ParamLength {
+            expected,
+            found: theta.len(),
+        });
+    }
+    if let Some(index) = theta.iter().position(|v| !v.is_finite()) {
+        return Err(PolicyError::NonFiniteParam {
+            index,
+            value: theta[index],
+        });
+    }
+    Ok(())
+}
+
+/// Checks per-step fit weights: one per step of `data`, finite, non-negative, not all zero.
+pub(crate) fn check_step_weights(data: &girl_mdp::Dataset, weights: &[f64]) -> crate::Result<()> {
+    if weights.len() != data.total_steps() {
+        return Err(PolicyError::InvalidWeights(format!(
+            "{} weights for {} steps",
+            weights.len(),
+            data.total_steps()
+        )));
+    }
+    if let Some((i, w)) = weights
+        .iter()
+        .enumerate()
+        .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
+    {
+        return Err(PolicyError::InvalidWeights(format!(
+            "weight {i} is {w}, not a finite non-negative number"
+        )));
+    }
+    if weights.iter().all(|w| *w == 0.0) {
+        return Err(PolicyError::InvalidWeights("every weight is zero".into()));
+    }
+    Ok(())
+}

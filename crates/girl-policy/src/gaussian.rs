@@ -4,6 +4,7 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::basis::{StateBasis, StateBasisKind, for_each_block};
+use crate::error::check_params;
 use crate::{ActionSampler, DifferentiablePolicy, PolicyError, Result};
 
 /// Largest action dimension a [`GaussianPolicy`] accepts: per-step temporaries live on the stack
@@ -118,22 +119,6 @@ pub struct GaussianPolicy {
     diag_precision: Option<Vec<f64>>,
     /// `−½ log det(2πΣ)`.
     log_normalizer: f64,
-}
-
-fn check_params(expected: usize, theta: &[f64]) -> Result<()> {
-    if theta.len() != expected {
-        return Err(PolicyError::ParamLength {
-            expected,
-            found: theta.len(),
-        });
-    }
-    if let Some(index) = theta.iter().position(|v| !v.is_finite()) {
-        return Err(PolicyError::NonFiniteParam {
-            index,
-            value: theta[index],
-        });
-    }
-    Ok(())
 }
 
 impl GaussianPolicy {

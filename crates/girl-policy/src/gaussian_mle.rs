@@ -188,25 +188,7 @@ impl GaussianMle {
     /// [`fit`](Self::fit) with one weight `w_t ≥ 0` per step (`data.total_steps()` finite values,
     /// not all zero): integer weights are equivalent to repeating steps.
     pub fn fit_weighted(&self, data: &Dataset, weights: &[f64]) -> Result<GaussianFit> {
-        if weights.len() != data.total_steps() {
-            return Err(PolicyError::InvalidWeights(format!(
-                "{} weights for {} steps",
-                weights.len(),
-                data.total_steps()
-            )));
-        }
-        if let Some((i, w)) = weights
-            .iter()
-            .enumerate()
-            .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
-        {
-            return Err(PolicyError::InvalidWeights(format!(
-                "weight {i} is {w}, not a finite non-negative number"
-            )));
-        }
-        if weights.iter().all(|w| *w == 0.0) {
-            return Err(PolicyError::InvalidWeights("every weight is zero".into()));
-        }
+        crate::error::check_step_weights(data, weights)?;
         self.fit_impl(data, Some(weights))
     }
 

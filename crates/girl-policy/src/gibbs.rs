@@ -5,6 +5,7 @@ use rand::{Rng, RngExt};
 use girl_mdp::Dataset;
 
 use crate::basis::{ActionBlockBasis, PolynomialBasis, StateBasis, StateBasisKind, for_each_block};
+use crate::error::check_params;
 use crate::{ActionSampler, DifferentiablePolicy, PolicyError, Result};
 
 /// Largest number of actions a [`GibbsPolicy`] accepts: per-step preferences and probabilities
@@ -34,22 +35,6 @@ pub struct GibbsPolicy {
     reference: usize,
     temperature: f64,
     theta: Vec<f64>,
-}
-
-fn check_params(expected: usize, theta: &[f64]) -> Result<()> {
-    if theta.len() != expected {
-        return Err(PolicyError::ParamLength {
-            expected,
-            found: theta.len(),
-        });
-    }
-    if let Some(index) = theta.iter().position(|v| !v.is_finite()) {
-        return Err(PolicyError::NonFiniteParam {
-            index,
-            value: theta[index],
-        });
-    }
-    Ok(())
 }
 
 impl GibbsPolicy {

@@ -143,25 +143,7 @@ impl GibbsMle {
         data: &Dataset,
         weights: &[f64],
     ) -> Result<GibbsFit> {
-        if weights.len() != data.total_steps() {
-            return Err(PolicyError::InvalidWeights(format!(
-                "{} weights for {} steps",
-                weights.len(),
-                data.total_steps()
-            )));
-        }
-        if let Some((i, w)) = weights
-            .iter()
-            .enumerate()
-            .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
-        {
-            return Err(PolicyError::InvalidWeights(format!(
-                "weight {i} is {w}, not a finite non-negative number"
-            )));
-        }
-        if weights.iter().all(|w| *w == 0.0) {
-            return Err(PolicyError::InvalidWeights("every weight is zero".into()));
-        }
+        crate::error::check_step_weights(data, weights)?;
         self.fit_impl(template, data, Some(weights))
     }
 
