@@ -248,9 +248,10 @@ fn summarize(
     for p in 0..d {
         for c in 0..q {
             let values: Vec<f64> = samples.iter().map(|s| s.0[(p, c)]).collect();
-            let mean = values.iter().sum::<f64>() / r;
-            let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (r - 1.0);
-            let sd = var.sqrt();
+            let Some(summary) = crate::stats::summarize(&values) else {
+                continue;
+            };
+            let (mean, sd) = (summary.mean, summary.sd);
             let diff = mean - target[(p, c)];
             bias_sq += diff * diff;
             if sd > 0.0 {

@@ -309,14 +309,16 @@ pub struct MeanSe {
 }
 
 fn mean_se(values: &[f64]) -> MeanSe {
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    let se = if values.len() > 1 {
-        (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
-    } else {
-        0.0
-    };
-    MeanSe { mean, se }
+    crate::stats::summarize(values).map_or(
+        MeanSe {
+            mean: f64::NAN,
+            se: 0.0,
+        },
+        |s| MeanSe {
+            mean: s.mean,
+            se: s.se,
+        },
+    )
 }
 
 /// One line of the summary: a method (or reference) at a budget, over repetitions.
