@@ -265,7 +265,7 @@ fn reproduce(opts: &Options) -> Result<(), String> {
     Ok(())
 }
 
-/// Fig. 4 (mountain car, settings.md §7.5 and §8): runs its own grid (one machine, not sharded)
+/// Fig. 4 (mountain car, docs/method.md §7.5 and §8): runs its own grid (one machine, not sharded)
 /// and writes its CSV/SVG/PNG; returns its report section and files.
 fn reproduce_fig4(
     opts: &Options,

@@ -22,18 +22,18 @@ pub enum EnvError {
         /// The size found.
         found: usize,
     },
-    /// The discount factor is not in `(0, 1]` (settings.md §1).
+    /// The discount factor is not in `(0, 1]` (docs/method.md §1).
     #[error("the discount factor must lie in (0, 1], got {gamma}")]
     GammaOutOfRange {
         /// The offending value.
         gamma: f64,
     },
     /// An infinite-horizon quantity (value, Jacobian, Riccati gain) was requested with `γ = 1`
-    /// (settings.md §1: infinite horizons require `γ < 1`).
+    /// (docs/method.md §1: infinite horizons require `γ < 1`).
     #[error("infinite-horizon quantities require gamma < 1 (got gamma = 1)")]
     UndiscountedInfiniteHorizon,
     /// The closed loop `F = A + BK` is not stable under discounting: `√γ·ρ(F) ≥ 1`, so the
-    /// infinite-horizon value diverges (settings.md §2).
+    /// infinite-horizon value diverges (docs/method.md §2).
     #[error(
         "the gain is not stabilizing: spectral radius of A + BK is {spectral_radius}, \
          must be below gamma^(-1/2) = {limit}{}",
@@ -47,7 +47,7 @@ pub enum EnvError {
         /// When `A + BK` is diagonal, the index of its largest-magnitude diagonal entry.
         component: Option<usize>,
     },
-    /// The discounted Riccati iteration did not meet its stopping rule (settings.md §2
+    /// The discounted Riccati iteration did not meet its stopping rule (docs/method.md §2
     /// Decision) within the iteration cap, or diverged.
     #[error(
         "the discounted Riccati iteration did not converge after {iterations} iterations \
@@ -88,7 +88,7 @@ pub enum EnvError {
         /// Length given.
         found: usize,
     },
-    /// The weight vector is not on the simplex `{ω ≥ 0, Σω = 1}` (settings.md §1), within 1e-9
+    /// The weight vector is not on the simplex `{ω ≥ 0, Σω = 1}` (docs/method.md §1), within 1e-9
     /// on the sum.
     #[error("the weights are not on the simplex: {reason}")]
     WeightsNotOnSimplex {

@@ -2,20 +2,20 @@
 //! (Pirotta & Restelli, AAAI 2016).
 //!
 //! What belongs here: environments that implement [`girl_mdp::Environment`] together with their
-//! exact quantities — for the multi-objective LQR of `settings.md` §2 ([`Lqr`]): the discounted
+//! exact quantities — for the multi-objective LQR of `docs/method.md` §2 ([`Lqr`]): the discounted
 //! Riccati gain (the paper's expert), exact finite- and infinite-horizon values `J_r`, exact
 //! Jacobians `D = ∂J/∂θ`, state second moments, and the population target of eNAC
-//! (`settings.md` §3). These are the ground truth that estimators and solvers are tested
+//! (`docs/method.md` §3). These are the ground truth that estimators and solvers are tested
 //! against.
 //!
-//! Mountain car ([`MountainCar`], `settings.md` §8): the classic dynamics ([`mountain_car::replay`]),
+//! Mountain car ([`MountainCar`], `docs/method.md` §8): the classic dynamics ([`mountain_car::replay`]),
 //! the stochastic expert ([`MountainCarExpert`]), the 7×7 RBF reward features ([`RbfFeatures`])
 //! and expert demonstrations for a transition budget ([`Demonstrations`]).
 //!
 //! What never belongs here: gradient estimation from data, IRL solvers, experiment drivers,
 //! printing or file I/O. The library never prints or writes files.
 //!
-//! Conventions (`settings.md` §1): the action mean is `a = K s` (`K` negative for a stabilizing
+//! Conventions (`docs/method.md` §1): the action mean is `a = K s` (`K` negative for a stabilizing
 //! gain), reward features are negative costs, `D` is `d × q` with column `r` the gradient of
 //! objective `r`, weights live on the simplex.
 

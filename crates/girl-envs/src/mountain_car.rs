@@ -1,9 +1,9 @@
 //! Mountain car (Sutton & Barto; Moore 1990) as the IRL test bed of the paper's section
-//! "Mountain Car" and `settings.md` §8: classic dynamics, the stochastic expert, the 7×7 RBF
+//! "Mountain Car" and `docs/method.md` §8: classic dynamics, the stochastic expert, the 7×7 RBF
 //! reward features, expert demonstrations for a transition budget, and replay of an action
 //! sequence.
 //!
-//! **Dynamics** (settings §8 Decision, the classic constants and evaluation order): with
+//! **Dynamics** (docs/method.md §8 Decision, the classic constants and evaluation order): with
 //! actions `a ∈ {0, 1, 2}` (push left, none, right),
 //!
 //! ```text
@@ -47,15 +47,15 @@ pub const FORCE: f64 = 0.001;
 pub const GRAVITY: f64 = 0.0025;
 /// Number of actions `{0, 1, 2}`.
 pub const N_ACTIONS: usize = 3;
-/// The discount factor of the IRL task, `γ = 0.9` (settings §8).
+/// The discount factor of the IRL task, `γ = 0.9` (docs/method.md §8).
 pub const MOUNTAIN_CAR_GAMMA: f64 = 0.9;
-/// The expert's probability of a uniformly random action, `0.1` (paper; settings §8).
+/// The expert's probability of a uniformly random action, `0.1` (paper; docs/method.md §8).
 pub const EXPERT_RANDOM_ACTION_PROBABILITY: f64 = 0.1;
-/// Longest demonstration episode, 300 steps (settings §8); also the evaluation cap.
+/// Longest demonstration episode, 300 steps (docs/method.md §8); also the evaluation cap.
 pub const MAX_EPISODE_STEPS: usize = 300;
-/// RBF position width `b_p = 2(1.8/4)² = 0.405` (settings §8; width = full denominator).
+/// RBF position width `b_p = 2(1.8/4)² = 0.405` (docs/method.md §8; width = full denominator).
 pub const RBF_POSITION_WIDTH: f64 = 0.405;
-/// RBF velocity width `b_v = 2(0.14/4)² = 0.00245` (settings §8).
+/// RBF velocity width `b_v = 2(0.14/4)² = 0.00245` (docs/method.md §8).
 pub const RBF_VELOCITY_WIDTH: f64 = 0.00245;
 /// Number of RBF centres per state component (7 × 7 = 49 features).
 pub const RBF_CENTRES_PER_AXIS: usize = 7;
@@ -142,13 +142,13 @@ pub struct StartDistribution {
 }
 
 impl StartDistribution {
-    /// Demonstration starts (settings §8): `p ~ U[−1.2, −0.9]`, `v ~ U[−0.07, 0]`.
+    /// Demonstration starts (docs/method.md §8): `p ~ U[−1.2, −0.9]`, `v ~ U[−0.07, 0]`.
     pub const DEMONSTRATION: Self = Self {
         position: (-1.2, -0.9),
         velocity: (-0.07, 0.0),
     };
     /// Valley starts for evaluation, LSPI samples and the relative-entropy IRL sampling policy
-    /// (settings §8): `p ~ U[−1.2, 0.5]`, `v ~ U[−0.07, 0.07]`.
+    /// (docs/method.md §8): `p ~ U[−1.2, 0.5]`, `v ~ U[−0.07, 0.07]`.
     pub const VALLEY: Self = Self {
         position: (-1.2, 0.5),
         velocity: (-0.07, 0.07),
@@ -215,7 +215,7 @@ fn linspace(lo: f64, hi: f64, k: usize) -> Vec<f64> {
     v
 }
 
-/// The reward features of settings §8: a grid of Gaussian RBFs over the state `(p, v)`,
+/// The reward features of docs/method.md §8: a grid of Gaussian RBFs over the state `(p, v)`,
 /// position-major (`c = n_v·i_p + i_v`), optionally followed by a constant 1 (LSPI's and the
 /// baselines' per-action state features).
 ///
@@ -375,7 +375,7 @@ impl StateBasis for RbfFeatures {
     }
 }
 
-/// The mountain-car MDP without reward (settings §8): state `[p, v]`, one discrete action
+/// The mountain-car MDP without reward (docs/method.md §8): state `[p, v]`, one discrete action
 /// stored as an integral `f64`, reward features [`RbfFeatures`] on the pre-step state, starts
 /// from a [`StartDistribution`].
 #[derive(Debug, Clone, PartialEq)]
@@ -421,7 +421,7 @@ impl Demonstrations {
         }
     }
 
-    /// The first `n ≥ 1` transitions (settings §8 "Expert samples"): whole episodes, then the
+    /// The first `n ≥ 1` transitions (docs/method.md §8 "Expert samples"): whole episodes, then the
     /// episode containing transition `n` cut after it and marked non-terminal (unless it ends
     /// exactly there, when it keeps its flag). Equal to generating the stream with budget `n`.
     pub fn first_transitions(&self, n: usize) -> Result<Demonstrations> {
@@ -462,7 +462,7 @@ impl Demonstrations {
 }
 
 impl MountainCar {
-    /// The demonstration setting of settings §8: [`StartDistribution::DEMONSTRATION`] and the
+    /// The demonstration setting of docs/method.md §8: [`StartDistribution::DEMONSTRATION`] and the
     /// paper's 49 RBFs.
     pub fn paper() -> Self {
         Self {
@@ -598,7 +598,7 @@ impl MountainCar {
         self.run(policy, Some(n_episodes), None, max_episode_len, rng)
     }
 
-    /// Expert demonstrations for a budget of `n_transitions ≥ 1` (settings §8 "Expert
+    /// Expert demonstrations for a budget of `n_transitions ≥ 1` (docs/method.md §8 "Expert
     /// samples"): the first `n_transitions` transitions of a stream of episodes of `policy`
     /// (each at most `max_episode_len` steps; the paper's is [`MAX_EPISODE_STEPS`]), the last
     /// episode cut at the budget and marked non-terminal. The stream does not depend on the
@@ -691,7 +691,7 @@ impl Environment for MountainCar {
     }
 }
 
-/// The demonstrating expert (settings §8): pushes in the direction of motion, `a = 2` if
+/// The demonstrating expert (docs/method.md §8): pushes in the direction of motion, `a = 2` if
 /// `v ≥ 0` else `0`; with probability `ε` (0.1 for the paper) the action is instead uniform on
 /// `{0, 1, 2}`.
 ///
@@ -783,7 +783,7 @@ mod tests {
     use super::*;
     use girl_mdp::rng::stream;
 
-    /// The dynamics written out independently, line by line from settings §8 (clipping as
+    /// The dynamics written out independently, line by line from docs/method.md §8 (clipping as
     /// `max`/`min`, like `numpy.clip`).
     #[allow(clippy::manual_clamp)]
     fn reference_step(p: f64, v: f64, a: usize) -> (f64, f64, bool) {
@@ -856,7 +856,7 @@ mod tests {
         }
         assert!(steps > 1000 && terminated > 0);
         // The standard implementation groups the two velocity increments differently: the
-        // trajectories agree to rounding (settings §8 measured 1.2e-14).
+        // trajectories agree to rounding (docs/method.md §8 measured 1.2e-14).
         assert!(max_gym_diff < 1e-9, "{max_gym_diff}");
         eprintln!(
             "replay: {steps} steps bit-identical; max |diff| to the gym grouping {max_gym_diff:.2e}"
@@ -969,7 +969,7 @@ mod tests {
         let mean = lens.iter().sum::<f64>() / n as f64;
         let sd = (lens.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
         let se = sd / (n as f64).sqrt();
-        // settings §8 measured ≈ 46.5 steps; allow four standard errors plus the rounding of
+        // docs/method.md §8 measured ≈ 46.5 steps; allow four standard errors plus the rounding of
         // the quoted value.
         let tol = 4.0 * se + 0.05;
         eprintln!("expert episodes: mean {mean:.2} steps, sd {sd:.2}, se {se:.3}, tol {tol:.3}");

@@ -1,10 +1,10 @@
 //! Accuracy of the five policy-gradient estimators against the exact LQR gradient.
 //!
-//! For each dimension `n` the paper's LQR (settings.md §2) with the expert optimal for fixed
+//! For each dimension `n` the paper's LQR (docs/method.md §2) with the expert optimal for fixed
 //! weights, `datasets` independent datasets of `max(episodes)` episodes are simulated (prefixes
 //! give the smaller sizes, as in the paper's protocol). Each estimator's `D̂` is compared with its
 //! target: the exact finite-horizon Jacobian `D^T` for R, RB, G, GB and the population
-//! least-squares slope `x*` for eNAC (settings.md §3). Reported per (n, N, estimator):
+//! least-squares slope `x*` for eNAC (docs/method.md §3). Reported per (n, N, estimator):
 //! - `rel_bias = ‖mean D̂ − target‖_F / ‖target‖_F`,
 //! - `max_z = max_entries |mean D̂ − target| / (sd/√datasets)` (≈ N(0,1) per entry when unbiased),
 //! - `rel_rmse = √(mean ‖D̂ − target‖²_F) / ‖target‖_F`,
@@ -56,7 +56,7 @@ impl EstimatorGrid {
     }
 }
 
-/// The expert weights used for dimension `n`: (0.3, 0.7) in 2-D (settings.md §7.1), the Table 1
+/// The expert weights used for dimension `n`: (0.3, 0.7) in 2-D (docs/method.md §7.1), the Table 1
 /// weights in 5-D (§7.3), uniform otherwise.
 pub fn expert_weights(n: usize) -> Vec<f64> {
     match n {
@@ -381,7 +381,7 @@ pub fn report_section(rows: &[EstimatorRow]) -> String {
                     s,
                     "- {dim}-D {}: relative bias {:.1e} at N = {n_lo} (max z {:.1}), {:.1e} at N = {n_hi} \
                      (max z {:.1}): the O(1/N) bias of a baseline estimated from the same data \
-                     (settings.md §3) fades with N.",
+                     (docs/method.md §3) fades with N.",
                     e.short_name(),
                     lo.rel_bias,
                     lo.max_z,

@@ -1,4 +1,4 @@
-//! Fig. 1 (settings.md §7.1): the 2-D LQR in objective space, with the eNAC-PGIRL planes.
+//! Fig. 1 (docs/method.md §7.1): the 2-D LQR in objective space, with the eNAC-PGIRL planes.
 //!
 //! The exact finite-horizon Pareto frontier `J^T(K*(ω))` for equally spaced `ω₁ ∈ [0, 1]`
 //! (expert noise included), the expert's point `J^T(θ_E)` for `ω_E = (0.3, 0.7)`, and for
@@ -291,7 +291,8 @@ fn min_max(values: impl Iterator<Item = f64>) -> (f64, f64) {
 
 /// The report section.
 pub fn report_section(cfg: &Fig1Config, cell: &Fig1Cell) -> String {
-    let mut s = String::from("## Fig. 1: eNAC-PGIRL planes in the 2-D LQR (settings.md §7.1)\n\n");
+    let mut s =
+        String::from("## Fig. 1: eNAC-PGIRL planes in the 2-D LQR (docs/method.md §7.1)\n\n");
     let _ = writeln!(
         s,
         "ω_E = ({}, {}) (our choice; the paper does not state it), expert value J^T(θ_E) = \

@@ -1,4 +1,4 @@
-//! Fig. 2a-d (settings.md §7.2): accuracy of PGIRL and GIRL with the exact expert parameters.
+//! Fig. 2a-d (docs/method.md §7.2): accuracy of PGIRL and GIRL with the exact expert parameters.
 //!
 //! For each dimension `n ∈ {2, 5, 10, 20}` of the paper's LQR: 20 expert weight vectors drawn
 //! uniformly on the simplex, 5 datasets per weight vector generated once at `N = 1000` episodes
@@ -41,7 +41,7 @@ pub struct Fig2Config {
     pub estimators: Vec<Estimator>,
     /// Algorithms run on each estimate.
     pub algorithms: Vec<Algorithm>,
-    /// Standard deviation of the expert's Gaussian (settings.md §2: 1).
+    /// Standard deviation of the expert's Gaussian (docs/method.md §2: 1).
     pub expert_std: f64,
 }
 
@@ -488,7 +488,7 @@ pub fn paired_baseline_differences(
 /// The report section: a table per dimension and one sentence per finding of the paper.
 pub fn report_section(cfg: &Fig2Config, rows: &[Fig2Row], paired: &[PairedDifference]) -> String {
     let mut s =
-        String::from("## Fig. 2a-d: weight error with the exact expert (settings.md §7.2)\n\n");
+        String::from("## Fig. 2a-d: weight error with the exact expert (docs/method.md §7.2)\n\n");
     let _ = writeln!(
         s,
         "Paper's LQR in {} dimensions; per dimension {} expert weight vectors drawn uniformly on \

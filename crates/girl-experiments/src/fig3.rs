@@ -1,4 +1,4 @@
-//! Fig. 3a-c (settings.md §7.4): PGIRL with an expert policy fitted by maximum likelihood.
+//! Fig. 3a-c (docs/method.md §7.4): PGIRL with an expert policy fitted by maximum likelihood.
 //!
 //! The 1-D LQR `s' = s + a`, features `φ₁ = −s²`, `φ₂ = −a²`, `γ = 0.9`, 50 steps,
 //! `s0 ~ U[−3, 3]` per episode; the expert uses the optimal gain for `ω_E` with a unit-variance
@@ -29,7 +29,7 @@ use crate::{ExperimentError, Result};
 /// Experiment tag of Fig. 3 in cell seeds.
 pub const SEED_TAG: u64 = 0xF3;
 
-/// The mean model of the fitted Gaussian (settings.md §7.4 a-c).
+/// The mean model of the fitted Gaussian (docs/method.md §7.4 a-c).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PolicyModel {
@@ -100,7 +100,7 @@ pub struct Fig3Config {
 }
 
 impl Fig3Config {
-    /// Settings.md §7.4: 20 weight vectors × 5 datasets, N ∈ {10, 50, 100, 500, 1000}, the three
+    /// docs/method.md §7.4: 20 weight vectors × 5 datasets, N ∈ {10, 50, 100, 500, 1000}, the three
     /// models, RB, GB and eNAC.
     pub fn full() -> Self {
         Self {
@@ -404,7 +404,7 @@ pub fn plot(cfg: &Fig3Config, rows: &[Fig3Row], out: &Path) -> Result<Vec<PathBu
 /// The report section.
 pub fn report_section(cfg: &Fig3Config, rows: &[Fig3Row]) -> String {
     let mut s = String::from(
-        "## Fig. 3a-c: weight error with an MLE-fitted expert, 1-D LQR (settings.md §7.4)\n\n",
+        "## Fig. 3a-c: weight error with an MLE-fitted expert, 1-D LQR (docs/method.md §7.4)\n\n",
     );
     let (n_lo, n_hi) = (cfg.episodes[0], *cfg.episodes.last().expect("validated"));
     let _ = writeln!(

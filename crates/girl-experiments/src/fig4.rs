@@ -1,5 +1,5 @@
 //! Fig. 4 of the paper: mountain car, PGIRL against SCIRL, CSI, relative-entropy IRL and a
-//! classifier (settings.md §7.5 and §8).
+//! classifier (docs/method.md §7.5 and §8).
 //!
 //! For each repetition `j` (seed `cell_seed(seed, [j])`, independent ChaCha8 streams per data
 //! source) the repetition's data are drawn once and shared by every budget and method:
@@ -58,10 +58,10 @@ use rayon::prelude::*;
 use crate::estimators::cell_seed;
 use crate::{ExperimentError, Progress, Result};
 
-/// The paper's budgets of expert transitions (settings §7.5).
+/// The paper's budgets of expert transitions (docs/method.md §7.5).
 pub const FIG4_BUDGETS: [usize; 6] = [10, 30, 100, 300, 1000, 3000];
 
-/// Every setting of the experiment with settings §8's value as default.
+/// Every setting of the experiment with docs/method.md §8's value as default.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fig4Settings {
     /// Discount `γ` (0.9).
@@ -109,18 +109,18 @@ pub struct Fig4Grid {
     pub repetitions: usize,
     /// Master seed.
     pub seed: u64,
-    /// The experiment's settings.
-    pub settings: Fig4Settings,
+    /// The experiment's parameters.
+    pub parameters: Fig4Settings,
 }
 
 impl Fig4Grid {
-    /// The paper's grid: budgets {10, 30, 100, 300, 1000, 3000}, 20 repetitions, §8 settings.
+    /// The paper's grid: budgets {10, 30, 100, 300, 1000, 3000}, 20 repetitions, §8 parameters.
     pub fn full(seed: u64) -> Self {
         Self {
             budgets: FIG4_BUDGETS.to_vec(),
             repetitions: 20,
             seed,
-            settings: Fig4Settings::default(),
+            parameters: Fig4Settings::default(),
         }
     }
 
@@ -131,7 +131,7 @@ impl Fig4Grid {
             budgets: vec![30, 300],
             repetitions: 2,
             seed,
-            settings: Fig4Settings {
+            parameters: Fig4Settings {
                 lspi_episodes: 200,
                 evaluation_starts: 200,
                 reirl_trajectories: 200,
@@ -141,7 +141,7 @@ impl Fig4Grid {
     }
 
     fn check(&self) -> Result<()> {
-        let s = &self.settings;
+        let s = &self.parameters;
         if self.budgets.is_empty() || self.budgets.contains(&0) || self.repetitions == 0 {
             return Err(ExperimentError::Config(
                 "fig4 needs at least one positive budget and one repetition".into(),
@@ -166,7 +166,7 @@ impl Fig4Grid {
             .contains(&0)
         {
             return Err(ExperimentError::Config(format!(
-                "invalid fig4 settings: {s:?}"
+                "invalid fig4 parameters: {s:?}"
             )));
         }
         Ok(())
@@ -427,7 +427,7 @@ fn q_basis() -> RbfFeatures {
 }
 
 fn repetition_data(grid: &Fig4Grid, rep: usize) -> Result<(RepetitionData, Fig4Reference)> {
-    let s = &grid.settings;
+    let s = &grid.parameters;
     let seed = cell_seed(grid.seed, &[rep as u64]);
     let demo_car = MountainCar::paper();
     let valley = MountainCar::paper().with_start(StartDistribution::VALLEY);
@@ -520,7 +520,7 @@ fn solve_and_evaluate<R: Reward + ?Sized>(
 }
 
 fn run_cell(grid: &Fig4Grid, data: &RepetitionData, budget: usize, rep: usize) -> Result<Fig4Cell> {
-    let s = &grid.settings;
+    let s = &grid.parameters;
     let cap = s.evaluation_cap;
     girl_solve::clear_simd_upper_state();
     let demos = data.expert_stream.first_transitions(budget)?;
@@ -870,7 +870,7 @@ fn plot(results: &Fig4Results, stem: &Path) -> Result<Vec<PathBuf>> {
         stem,
         &format!(
             "Fig. 4 (mean ± s.e. over {} repetitions, {} valley starts each)",
-            results.grid.repetitions, results.grid.settings.evaluation_starts
+            results.grid.repetitions, results.grid.parameters.evaluation_starts
         ),
         &[panel],
     )
@@ -889,9 +889,9 @@ pub fn report_section(results: &Fig4Results) -> String {
          is evaluated directly) from {} valley starts per repetition, capped at {} (a failure \
          counts {}), mean ± standard error over {} repetitions; success rate in parentheses. \
          Budgets are expert transitions. Seed {}; {:.1} s on {} threads.\n",
-        g.settings.evaluation_starts,
-        g.settings.evaluation_cap,
-        g.settings.evaluation_cap,
+        g.parameters.evaluation_starts,
+        g.parameters.evaluation_cap,
+        g.parameters.evaluation_cap,
         g.repetitions,
         g.seed,
         results.elapsed_seconds,
@@ -1028,7 +1028,7 @@ pub fn report_section(results: &Fig4Results) -> String {
     }
     let _ = writeln!(
         s,
-        "\n**Reference: the settings §8 prototype (measured before this implementation, 20 \
+        "\n**Reference: the docs/method.md §8 prototype (measured before this implementation, 20 \
          repetitions; not our numbers).** Expert 56.5 ± 1.1 steps (100 %), random 243.8 ± 3.5 \
          (21 %), LSPI on the true reward 87.1 ± 2.1 (85 %); PGIRL with `MaxExpertValue`: \
          249/222/159/96/102/80 steps at n = 10/30/100/300/1000/3000 (success 19/31/57/85/83/94 %); \
@@ -1051,7 +1051,7 @@ mod tests {
             budgets: vec![10, 100],
             repetitions: 2,
             seed: 3,
-            settings: Fig4Settings {
+            parameters: Fig4Settings {
                 lspi_episodes: 100,
                 evaluation_starts: 50,
                 reirl_trajectories: 50,
@@ -1109,7 +1109,7 @@ mod tests {
         g.budgets = vec![];
         assert!(run(&g, &NoProgress).is_err());
         let mut g = Fig4Grid::quick(1);
-        g.settings.gamma = 1.0;
+        g.parameters.gamma = 1.0;
         assert!(run(&g, &NoProgress).is_err());
     }
 }

@@ -32,7 +32,7 @@ pub const DEFAULT_SEED: u64 = 2016;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Experiment {
-    /// Fig. 1, settings.md §7.1.
+    /// Fig. 1, docs/method.md §7.1.
     Fig1,
     /// Fig. 2a-d, §7.2.
     Fig2,
@@ -475,7 +475,7 @@ pub mod estimator_names {
 }
 
 /// Draws expert weights uniformly on the simplex `Δ^{n−1}` (Dirichlet(1): normalized `−ln U`,
-/// settings.md §7.2) from stream 0 of `seed`.
+/// docs/method.md §7.2) from stream 0 of `seed`.
 pub fn dirichlet_weights(seed: u64, n: usize) -> Vec<f64> {
     use rand::RngExt;
     let mut rng = girl_mdp::rng::stream(seed, 0);
@@ -498,7 +498,7 @@ pub(crate) fn check_episodes(what: &str, episodes: &[usize], min: usize) -> Resu
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Algorithm {
-    /// PGIRL (settings.md §4) on the estimated Jacobian, with the data's feature pre-processing.
+    /// PGIRL (docs/method.md §4) on the estimated Jacobian, with the data's feature pre-processing.
     Pgirl,
     /// GIRL's linear fast mode (§5): the simplex QP `min ‖Dω‖²` on the cached `D`.
     Girl,

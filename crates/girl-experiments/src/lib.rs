@@ -5,7 +5,7 @@
 //! plots, and the `girl` binary. This is the only crate that writes files; its library code still
 //! never prints (progress goes through the [`Progress`] observer, drawn by binaries).
 //!
-//! Experiments (settings.md §7), each a module with its configuration, its per-cell computation,
+//! Experiments (docs/method.md §7), each a module with its configuration, its per-cell computation,
 //! its aggregation into CSV, figures and a report section:
 //! - [`fig1`]: the 2-D Pareto frontier and the eNAC-PGIRL planes for 10/100/1000 trajectories;
 //! - [`fig2`]: the `L∞` weight error of PGIRL and GIRL against the number of episodes, exact

@@ -169,7 +169,7 @@ impl PolicySpec {
 
     /// Builds the policy for the demonstrations `data`, fitting θ by maximum likelihood when the
     /// file has none (Gaussian: least squares with the file's fixed covariance; Gibbs: penalized
-    /// Newton with λ = 1e-2, settings.md §8). Dimensions are checked against the data.
+    /// Newton with λ = 1e-2, docs/method.md §8). Dimensions are checked against the data.
     pub fn build(&self, data: &Dataset, source_name: &str) -> Result<BuiltPolicy, PolicyFileError> {
         let (n, m) = (data.state_dim(), data.action_dim());
         let dim_err = |message: String| PolicyFileError::Dimension {

@@ -1,4 +1,4 @@
-//! Table 1 (settings.md §7.3): computational time in the 5-D LQR.
+//! Table 1 (docs/method.md §7.3): computational time in the 5-D LQR.
 //!
 //! The fixed expert weights `ω_E = (0.0188, 0.2683, 0.0816, 0.5197, 0.1116)` of the original
 //! timing run, 10 datasets per `N ∈ {10, 100, 1000}` (prefixes of one 1000-episode dataset), the
@@ -104,7 +104,7 @@ pub struct Table1Config {
 }
 
 impl Table1Config {
-    /// Settings.md §7.3: 10 datasets, N ∈ {10, 100, 1000}, five estimators, three algorithms,
+    /// docs/method.md §7.3: 10 datasets, N ∈ {10, 100, 1000}, five estimators, three algorithms,
     /// 500 evaluations.
     pub fn full() -> Self {
         Self {
@@ -282,7 +282,7 @@ pub struct Table1Row {
     /// Mean `L∞` error of the weights.
     pub mean_error: Option<f64>,
     /// Paper-faithful GIRL only: the largest `‖ω_paper − ω_fast‖_∞` over the datasets (the
-    /// fast mode on the same data; settings.md §5 expects ≤ 1e-6 when the search converged).
+    /// fast mode on the same data; docs/method.md §5 expects ≤ 1e-6 when the search converged).
     pub max_gap_to_fast: Option<f64>,
     /// Paper-faithful GIRL only: runs within 1e-6 of the fast mode.
     pub runs_matching_fast: usize,
@@ -475,7 +475,7 @@ pub fn report_section(
     machines: &[String],
     load: Option<(f64, f64)>,
 ) -> String {
-    let mut s = String::from("## Table 1: computational time, 5-D LQR (settings.md §7.3)\n\n");
+    let mut s = String::from("## Table 1: computational time, 5-D LQR (docs/method.md §7.3)\n\n");
     let _ = writeln!(
         s,
         "ω_E = ({}); {} datasets per N (one timed run each), single-threaded, no other cell \
@@ -640,7 +640,7 @@ pub fn report_section(
             worst.estimator.paper_label(),
             if matching < total {
                 ": in the other runs the search stopped (on its spread test, or at the cap) \
-                 away from the QP's optimum, where settings.md §5 expects agreement to 1e-6 \
+                 away from the QP's optimum, where docs/method.md §5 expects agreement to 1e-6 \
                  whenever it stopped before the cap; the times above are for the search as \
                  specified"
             } else {

@@ -1,4 +1,4 @@
-//! Estimator throughput on the paper's LQR (settings.md §2): 50-step episodes, expert policy for
+//! Estimator throughput on the paper's LQR (docs/method.md §2): 50-step episodes, expert policy for
 //! uniform weights, `Σ = I`.
 //!
 //! `cargo bench -p girl-gradient -- --warm-up-time 1 --measurement-time 3`

@@ -28,7 +28,7 @@ pub enum GradientError {
     #[error(transparent)]
     Mdp(#[from] girl_mdp::MdpError),
     /// A baseline estimator (RB, GB) was given fewer than two episodes: with `N = 1` each
-    /// baseline equals the sample and the estimate is identically 0 (`settings.md` §3).
+    /// baseline equals the sample and the estimate is identically 0 (`docs/method.md` §3).
     #[error(
         "the {estimator} estimator needs at least 2 episodes, got {n_episodes} (with one episode \
          its baseline equals the sample and the estimate is identically 0)"

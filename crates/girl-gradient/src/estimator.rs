@@ -2,7 +2,7 @@ use std::fmt;
 use std::str::FromStr;
 
 /// The five policy-gradient estimators of the paper (Table 1: R, RB, G, GB, eNAC), as specified
-/// in `settings.md` §3.
+/// in `docs/method.md` §3.
 ///
 /// Every estimator is linear in the reward (baselines included), so each returns the whole
 /// `d × q` Jacobian `D = D_θ J` for all `q` reward features in one pass over the dataset.

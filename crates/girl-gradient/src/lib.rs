@@ -2,13 +2,13 @@
 //!
 //! Column `r` of `D` is the policy gradient `∂J_r/∂θ` of the expected discounted return of
 //! reward feature `r`; the gradient for linear reward weights `ω` is `Dω` (Pirotta & Restelli,
-//! AAAI 2016, "Gradient Inverse Reinforcement Learning"; `settings.md` §1, §3). The five
+//! AAAI 2016, "Gradient Inverse Reinforcement Learning"; `docs/method.md` §1, §3). The five
 //! estimators of the paper are provided ([`Estimator`]): REINFORCE (R), REINFORCE with the
 //! optimal baseline (RB), GPOMDP (G), GPOMDP with the optimal per-step baseline (GB) and eNAC.
 //! All are linear in the reward, baselines included, so each computes the whole Jacobian for all
 //! `q` features in one pass over the dataset, with no allocation per step.
 //!
-//! Notation (`settings.md` §1): episodes `i = 1..N` of lengths `T_i`, score
+//! Notation (`docs/method.md` §1): episodes `i = 1..N` of lengths `T_i`, score
 //! `g_t = ∇_θ log π_θ(a_t|s_t)`, running score `S_t = Σ_{k≤t} g_k` (undiscounted), episode score
 //! `S = S_{T−1}`, per-step rewards `φ_r(t)` (by default the dataset's reward features, see
 //! [`StepRewards`]), discounted feature return `R_{i,r} = Σ_t γᵗ φ_r(t)`. Every estimator divides
@@ -56,7 +56,7 @@ pub type Result<T, E = GradientError> = std::result::Result<T, E>;
 /// A Jacobian estimate with its sampling uncertainty, from [`estimate`].
 ///
 /// **R, RB, G, GB.** The estimate is the mean of per-episode contributions,
-/// `D = (1/N) Σ_i c_i`, with the baselines held at their full-sample values (`settings.md` §3,
+/// `D = (1/N) Σ_i c_i`, with the baselines held at their full-sample values (`docs/method.md` §3,
 /// "Standard errors"):
 /// R: `c_{i,p,r} = S_p⁽ⁱ⁾ R_{i,r}`; RB: `S_p⁽ⁱ⁾ (R_{i,r} − b_{p,r})`;
 /// G: `Σ_t S_{t,p}⁽ⁱ⁾ γᵗ φ_r(t)`; GB: `Σ_t S_{t,p}⁽ⁱ⁾ (γᵗ φ_r(t) − b_{p,r,t})`.
@@ -94,7 +94,7 @@ pub struct GradientEstimate {
 /// The `d × q` Jacobian `D` estimated by `estimator` from `data` (the fast path: one pass, no
 /// standard errors), with the dataset's reward features as rewards and discount `gamma`.
 ///
-/// The formulas are on the [`Estimator`] variants (`settings.md` §3). Errors: `gamma ∉ (0, 1]`
+/// The formulas are on the [`Estimator`] variants (`docs/method.md` §3). Errors: `gamma ∉ (0, 1]`
 /// ([`GradientError::InvalidDiscount`]), policy and dataset dimensions disagreeing
 /// ([`GradientError::DimensionMismatch`]), `N < 2` for RB and GB
 /// ([`GradientError::TooFewEpisodes`]), a non-finite score ([`GradientError::NonFinite`],

@@ -97,7 +97,7 @@ fn running_score(g: &[Vec<f64>], t: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Per-episode contributions `c_i` (`d × q` nested vectors) of R, RB, G, GB (settings §3).
+/// Per-episode contributions `c_i` (`d × q` nested vectors) of R, RB, G, GB (docs/method.md §3).
 fn textbook_contributions(
     estimator: Estimator,
     data: &Dataset,

@@ -1,4 +1,4 @@
-//! Statistical tests against the exact LQR quantities of `girl-envs` (settings.md §2–§3).
+//! Statistical tests against the exact LQR quantities of `girl-envs` (docs/method.md §2–§3).
 //!
 //! Every test simulates fewer than about 2·10⁶ steps, with fixed seeds. Tolerances come from
 //! the sampling variance: `k` standard errors of a mean over independent datasets.
@@ -6,7 +6,7 @@
 //! - R and G are unbiased for the finite-horizon gradient `∂J^T/∂θ`: the mean over `M`
 //!   datasets is within 4 pooled standard errors of the exact Jacobian.
 //! - RB, GB and eNAC estimate their baselines (or regression) on the same data and carry an
-//!   `O(1/N)` bias (settings.md §3). We use large `N` and remove the leading bias term with the
+//!   `O(1/N)` bias (docs/method.md §3). We use large `N` and remove the leading bias term with the
 //!   split-half jackknife `θ_J = 2 θ(A ∪ B) − (θ(A) + θ(B))/2` (`A`, `B` independent halves),
 //!   whose bias is `O(1/N²)`; its mean over datasets must be within 4 standard errors.
 
@@ -92,7 +92,7 @@ fn full_gain_case(rng: &mut ChaCha8Rng, horizon: usize) -> Case {
 }
 
 /// A strongly coupled `A` with a diagonal gain, where the eNAC target `x*` differs markedly from
-/// `F_γ⁻¹∇J` (settings.md §3: "with general A and a diagonal gain it is neither").
+/// `F_γ⁻¹∇J` (docs/method.md §3: "with general A and a diagonal gain it is neither").
 fn strongly_coupled_diagonal_gain_case() -> Case {
     let a = Mat::from_fn(2, 2, |i, j| match (i, j) {
         (0, 1) => 0.5,
@@ -332,7 +332,7 @@ fn enac_converges_to_the_population_least_squares_slope() {
             None,
         );
         if c == 1 {
-            // The test has the power to tell x* from F_γ⁻¹∇J where they differ (settings §3).
+            // The test has the power to tell x* from F_γ⁻¹∇J where they differ (docs/method.md §3).
             let fisher = case.lqr.discounted_fisher(&case.policy).unwrap();
             let natural = fisher.llt(Side::Lower).unwrap().solve(exact_jacobian(case));
             let z = (0..natural.nrows())

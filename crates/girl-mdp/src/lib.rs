@@ -11,7 +11,7 @@
 //! What never belongs here: policies' derivatives, gradient estimation, solvers, opening files,
 //! printing. This crate is the bottom layer and depends on no other `girl-*` crate.
 //!
-//! Notation follows Pirotta & Restelli (AAAI 2016) and `settings.md` §1: episodes `i = 1..N`,
+//! Notation follows Pirotta & Restelli (AAAI 2016) and `docs/method.md` §1: episodes `i = 1..N`,
 //! steps `t = 0..T_i-1`, reward features `φ(s, a) ∈ R^q` evaluated on the pre-step state.
 
 mod dataset;

@@ -1,6 +1,6 @@
 //! Maximum-likelihood fits on the paper's data sizes: the Gibbs MLE on 3000 mountain-car-like
-//! transitions (settings §8) and the Gaussian 5-RBF MLE on 1000 × 50 one-dimensional samples
-//! (settings §7.4), each also at a tenth of the size.
+//! transitions (docs/method.md §8) and the Gaussian 5-RBF MLE on 1000 × 50 one-dimensional samples
+//! (docs/method.md §7.4), each also at a tenth of the size.
 
 use std::hint::black_box;
 
@@ -40,7 +40,7 @@ fn gibbs(c: &mut Criterion) {
     let template = GibbsPolicy::mountain_car(vec![0.0; 6]).unwrap();
     let mut group = c.benchmark_group("gibbs_mle");
     for transitions in [300usize, 3000] {
-        // About 65 episodes of ≈ 46 steps, as in settings §8.
+        // About 65 episodes of ≈ 46 steps, as in docs/method.md §8.
         let data = simulate(&expert, transitions / 50, 50, 1, |rng, s| {
             s[0] = rng.random_range(-1.2..0.6);
             s[1] = rng.random_range(-0.07..0.07);

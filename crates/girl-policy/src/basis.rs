@@ -1,6 +1,6 @@
 //! State bases `ψ(s) ∈ R^k` for policies whose mean or preferences are linear in θ.
 //!
-//! The paper's section "Approximated Expert's Policy Parameters" and settings.md §7.4 fit a
+//! The paper's section "Approximated Expert's Policy Parameters" and docs/method.md §7.4 fit a
 //! Gaussian with mean `θᵀψ(s)` for three bases (linear, degree-3 polynomial, 5 Gaussian RBFs);
 //! §8 uses `ψ(s) = [1, p, v]` (the degree-1 polynomial) for the mountain-car Gibbs policy.
 
@@ -75,7 +75,7 @@ pub(crate) fn for_each_block<B: StateBasis + ?Sized>(
 
 /// The identity basis `ψ(s) = s` (`k = n`), no constant.
 ///
-/// Settings §7.4 (a): the linear mean `θ s` of the 1-D LQR experiment.
+/// docs/method.md §7.4 (a): the linear mean `θ s` of the 1-D LQR experiment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LinearBasis {
     state_dim: usize,
@@ -117,8 +117,8 @@ impl StateBasis for LinearBasis {
 /// `ψ(s) = [1, s_0, s_0², …, s_0^D, s_1, …, s_1^D, …, s_{n−1}^D]` (`k = 1 + n·D`).
 ///
 /// No cross terms (`s_0 s_1`): each component gets its own powers, so the size grows linearly in
-/// `n`. In one dimension with `D = 3` this is exactly settings §7.4 (b), `[1, s, s², s³]`; with
-/// `n = 2, D = 1` it is the mountain-car basis `[1, p, v]` of settings §8.
+/// `n`. In one dimension with `D = 3` this is exactly docs/method.md §7.4 (b), `[1, s, s², s³]`; with
+/// `n = 2, D = 1` it is the mountain-car basis `[1, p, v]` of docs/method.md §8.
 /// Component `1 + j·D + (p − 1)` is `s_j^p`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PolynomialBasis {
@@ -188,9 +188,9 @@ impl StateBasis for PolynomialBasis {
 
 /// Gaussian radial basis functions `ψ_j(s) = exp(−Σ_i (s_i − c_{j,i})² / b_i)`, `j = 0..k`.
 ///
-/// `b_i` is the **width** in the sense of settings §1 (the full denominator, not σ or 2σ²); with
+/// `b_i` is the **width** in the sense of docs/method.md §1 (the full denominator, not σ or 2σ²); with
 /// one width for all components, `ψ_j(s) = exp(−‖s − c_j‖² / b)`. No normalization and no
-/// constant term (settings §7.4 (c)).
+/// constant term (docs/method.md §7.4 (c)).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GaussianRbfBasis {
     state_dim: usize,
@@ -255,7 +255,7 @@ impl GaussianRbfBasis {
     /// - width `b_i = (hi_i − lo_i)² / k_i³`.
     ///
     /// With `k = 5` on `[−4, 4]`: `m = 1.6`, centres `linspace(−4.16, 4.16, 5) =
-    /// {−4.16, −2.08, 0, 2.08, 4.16}` and `b = 64/125 = 0.512`, exactly settings §7.4 (c)
+    /// {−4.16, −2.08, 0, 2.08, 4.16}` and `b = 64/125 = 0.512`, exactly docs/method.md §7.4 (c)
     /// ([`paper_rbf_1d`](Self::paper_rbf_1d)). The paper's "overlapping factor of 0.25" is not a
     /// parameter of this generator; these formulas are what produced the published numbers.
     ///
@@ -317,7 +317,7 @@ impl GaussianRbfBasis {
         Self::with_widths(n, centres, widths)
     }
 
-    /// The paper's 5 RBFs on `[−4, 4]` (settings §7.4 (c)): centres
+    /// The paper's 5 RBFs on `[−4, 4]` (docs/method.md §7.4 (c)): centres
     /// `{−4.16, −2.08, 0, 2.08, 4.16}`, width `b = 0.512`; `uniform_grid(&[5], &[(−4, 4)])`.
     pub fn paper_rbf_1d() -> Self {
         Self::uniform_grid(&[5], &[(-4.0, 4.0)]).expect("valid constant arguments")
@@ -461,7 +461,7 @@ impl StateBasis for StateBasisKind {
 /// With `reference = Some(r)` action `r` has no block (its features are all zero, so a linear
 /// preference `θᵀφ(s, r) = 0`), and the blocks are those of the other actions in increasing
 /// order: `dim = (A − 1)·k`, block of `b` at `(b − [b > r])·k`. This is the Gibbs preference
-/// parametrization of settings §8 (`θ = [θ_0(1, p, v), θ_1(1, p, v)]`, action 2 the reference).
+/// parametrization of docs/method.md §8 (`θ = [θ_0(1, p, v), θ_1(1, p, v)]`, action 2 the reference).
 /// With `reference = None` every action has a block (`dim = A·k`), as in LSPI's Q-features.
 ///
 /// Actions are integral `f64` in a one-dimensional action; [`evaluate`](StateActionFeatures::evaluate)

@@ -15,7 +15,7 @@ pub const MAX_ACTION_DIM: usize = 64;
 ///
 /// Every model is `μ_θ(s) = X(s) θ` with an `m × d` design `X(s)`: `diag(s)` for
 /// [`Diagonal`](Self::Diagonal), `I_m ⊗ sᵀ` for [`Linear`](Self::Linear) and `I_m ⊗ ψ(s)ᵀ` for
-/// [`Features`](Self::Features) (paper, "Approximated Expert's Policy Parameters"; settings §7.4).
+/// [`Features`](Self::Features) (paper, "Approximated Expert's Policy Parameters"; docs/method.md §7.4).
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum MeanModel {
@@ -32,7 +32,7 @@ pub enum MeanModel {
         action_dim: usize,
     },
     /// `μ_j = θ_jᵀ ψ(s)` over a state basis `ψ(s) ∈ R^k`, `θ = [θ_0 (k), θ_1 (k), …]`
-    /// (`d = m·k`, entry `j·k + l` multiplies `ψ_l`): settings §7.4's linear, degree-3 polynomial
+    /// (`d = m·k`, entry `j·k + l` multiplies `ψ_l`): docs/method.md §7.4's linear, degree-3 polynomial
     /// and RBF means.
     Features {
         /// The state basis `ψ`.
@@ -102,7 +102,7 @@ impl MeanModel {
 ///
 /// The score is linear in `Σ⁻¹`: scaling a fixed covariance by `c` scales every score by `1/c`,
 /// so gradients for every reward weight scale alike and PGIRL's `ω̂` does not depend on the fixed
-/// variance (settings §7.4).
+/// variance (docs/method.md §7.4).
 ///
 /// Sampling draws `a = μ + L z`, `z ~ N(0, I)`, `Σ = L Lᵀ` (Cholesky, through faer), consuming
 /// `m` standard normals per step.
@@ -495,7 +495,7 @@ mod tests {
         }
     }
 
-    /// One of the three bases of settings §7.4, generalized to `n`-D states.
+    /// One of the three bases of docs/method.md §7.4, generalized to `n`-D states.
     fn basis_for(kind: usize, n: usize, values: &[f64]) -> StateBasisKind {
         match kind {
             0 => crate::LinearBasis::new(n).unwrap().into(),

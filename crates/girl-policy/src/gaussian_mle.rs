@@ -2,7 +2,7 @@
 //! (generalized, weighted, optionally ridge-penalized) least squares.
 //!
 //! Paper, section "Approximated Expert's Policy Parameters": `θ̂ = argmax_θ Π_t π_θ(a_t|s_t)`;
-//! settings §7.4 fits `N(θᵀψ(s), 2)` with fixed variance 2 for three bases.
+//! docs/method.md §7.4 fits `N(θᵀψ(s), 2)` with fixed variance 2 for three bases.
 //!
 //! # Derivation
 //!
@@ -58,7 +58,7 @@ use crate::{DifferentiablePolicy, GaussianPolicy, MeanModel, PolicyError, Result
 #[non_exhaustive]
 pub enum CovarianceFit {
     /// A fixed covariance (`m × m`, row-major, symmetric positive definite): only θ is fitted.
-    /// Settings §7.4 uses `Σ = 2` in one dimension.
+    /// docs/method.md §7.4 uses `Σ = 2` in one dimension.
     Fixed(Vec<f64>),
     /// The joint MLE of θ and a full Σ: `Σ̂ = Σ_t w_t r_t r_tᵀ / Σ_t w_t`, `r_t = a_t − μ_θ̂(s_t)`
     /// (no degrees-of-freedom correction).
@@ -84,7 +84,7 @@ impl CovarianceFit {
 ///
 /// ```
 /// use girl_policy::{CovarianceFit, GaussianMle, GaussianRbfBasis, MeanModel};
-/// // Settings §7.4 (c): 5 RBFs, fixed variance 2.
+/// // docs/method.md §7.4 (c): 5 RBFs, fixed variance 2.
 /// let mle = GaussianMle::new(
 ///     MeanModel::features(GaussianRbfBasis::paper_rbf_1d()),
 ///     CovarianceFit::fixed_isotropic(1, 2.0),
@@ -180,7 +180,7 @@ impl GaussianMle {
     ///
     /// Errors: dimension mismatch ([`PolicyError::DatasetShape`]), a rank-deficient design
     /// without ridge ([`PolicyError::RankDeficient`], naming the rank and `d`), an invalid fixed
-    /// or fitted covariance, or invalid settings.
+    /// or fitted covariance, or invalid parameters.
     pub fn fit(&self, data: &Dataset) -> Result<GaussianFit> {
         self.fit_impl(data, None)
     }
@@ -692,7 +692,7 @@ pub(crate) mod tests {
 
     #[test]
     fn recovers_rbf_parameters_within_four_standard_errors() {
-        // Settings §7.4 (c): 5 RBFs, variance 2, 1000 × 50 samples, s ~ U[−4, 4].
+        // docs/method.md §7.4 (c): 5 RBFs, variance 2, 1000 × 50 samples, s ~ U[−4, 4].
         let truth = vec![1.0, -0.5, 0.3, 0.8, -1.2];
         let model = MeanModel::features(GaussianRbfBasis::paper_rbf_1d());
         let expert = GaussianPolicy::new(model.clone(), truth.clone(), vec![2.0]).unwrap();
@@ -920,7 +920,7 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn mismatched_data_and_bad_settings_are_typed_errors() {
+    fn mismatched_data_and_bad_options_are_typed_errors() {
         let expert = GaussianPolicy::new(
             MeanModel::Diagonal { dim: 2 },
             vec![0.1, 0.2],
@@ -1008,7 +1008,7 @@ pub(crate) mod tests {
     proptest! {
         #![proptest_config(ProptestConfig { cases: 32, rng_seed: proptest::test_runner::RngSeed::Fixed(13), ..ProptestConfig::default() })]
 
-        /// Settings §7.4: the fitted θ does not depend on the fixed variance (with or without
+        /// docs/method.md §7.4: the fitted θ does not depend on the fixed variance (with or without
         /// ridge), so neither does ω̂.
         #[test]
         fn fitted_theta_does_not_depend_on_the_fixed_variance(

@@ -1,4 +1,4 @@
-//! The Gibbs (softmax) policy over linear preferences (settings §8; paper, "Mountain Car").
+//! The Gibbs (softmax) policy over linear preferences (docs/method.md §8; paper, "Mountain Car").
 
 use rand::{Rng, RngExt};
 
@@ -14,7 +14,7 @@ pub const MAX_ACTIONS: usize = 64;
 
 /// Gibbs policy `π_θ(b|s) = exp(h_b(s)) / Σ_c exp(h_c(s))` over `A` discrete actions with
 /// preferences `h_b(s) = θ_bᵀψ(s)/τ` for every non-reference action `b` and `h_r = 0` for the
-/// reference action `r` (settings §8).
+/// reference action `r` (docs/method.md §8).
 ///
 /// - θ holds one block of `k = dim ψ` values per non-reference action, in increasing action
 ///   order (`d = (A − 1)·k`); the state-action features are [`ActionBlockBasis`] with
@@ -70,7 +70,7 @@ impl GibbsPolicy {
         })
     }
 
-    /// The mountain-car expert model of settings §8: `ψ(s) = [1, p, v]`, actions `{0, 1, 2}`,
+    /// The mountain-car expert model of docs/method.md §8: `ψ(s) = [1, p, v]`, actions `{0, 1, 2}`,
     /// reference action 2, temperature 1, `θ = [θ_0(1, p, v), θ_1(1, p, v)]` (`d = 6`).
     pub fn mountain_car(theta: Vec<f64>) -> Result<Self> {
         Self::new(PolynomialBasis::new(2, 1)?, 3, 2, 1.0, theta)
@@ -380,7 +380,7 @@ mod tests {
     }
 
     #[test]
-    fn mountain_car_layout_matches_settings_section_8() {
+    fn mountain_car_layout_matches_method_section_8() {
         let theta = vec![1.0, 2.0, 30.0, -0.5, 0.25, 10.0];
         let p = GibbsPolicy::mountain_car(theta.clone()).unwrap();
         assert_eq!(

@@ -1,4 +1,4 @@
-//! Penalized maximum-likelihood fitting of a [`GibbsPolicy`] by Newton's method (settings §8;
+//! Penalized maximum-likelihood fitting of a [`GibbsPolicy`] by Newton's method (docs/method.md §8;
 //! paper, "Approximated Expert's Policy Parameters").
 //!
 //! Objective (convex in θ): `f(θ) = −Σ_t w_t log π_θ(a_t|s_t) + (λ/2)‖θ‖²`, with
@@ -9,7 +9,7 @@
 //! `b, c` the non-reference actions. The likelihood part of the Hessian is a sum of covariance
 //! matrices (positive semi-definite), so with `λ > 0` the Hessian is positive definite, the
 //! minimizer exists and is unique even when an action never appears in the data (its
-//! unpenalized preference would diverge to −∞; settings §8 measured `‖θ‖ ~ 1e3–5e5` without the
+//! unpenalized preference would diverge to −∞; docs/method.md §8 measured `‖θ‖ ~ 1e3–5e5` without the
 //! penalty at 10–30 samples).
 //!
 //! Each Newton step solves `H Δ = −∇f` by a faer Cholesky factorization and backtracks
@@ -26,7 +26,7 @@ use crate::basis::StateBasis;
 use crate::gibbs::{GibbsPolicy, MAX_ACTIONS, check_discrete_dataset, softmax_in_place};
 use crate::{DifferentiablePolicy, PolicyError, Result};
 
-/// Default L2 penalty `λ` of the Gibbs MLE (settings §8).
+/// Default L2 penalty `λ` of the Gibbs MLE (docs/method.md §8).
 pub const DEFAULT_GIBBS_L2_PENALTY: f64 = 1e-2;
 
 /// Settings of a Gibbs maximum-likelihood fit (see the module documentation).
@@ -45,7 +45,7 @@ pub struct GibbsMle {
 }
 
 impl Default for GibbsMle {
-    /// `λ = 1e-2`, 100 Newton iterations, gradient tolerance `1e-10` (settings §8).
+    /// `λ = 1e-2`, 100 Newton iterations, gradient tolerance `1e-10` (docs/method.md §8).
     fn default() -> Self {
         Self {
             l2_penalty: DEFAULT_GIBBS_L2_PENALTY,
@@ -88,7 +88,7 @@ struct Problem<'a> {
 }
 
 impl GibbsMle {
-    /// The default settings ([`Default`]).
+    /// The default parameters ([`Default`]).
     pub fn new() -> Self {
         Self::default()
     }
@@ -129,7 +129,7 @@ impl GibbsMle {
     /// Fits θ of `template` (basis, actions, reference and temperature kept; Newton starts from
     /// the template's θ, e.g. zeros) to every step of `data`.
     ///
-    /// Errors: invalid settings, a dataset with the wrong dimensions or with an action that is
+    /// Errors: invalid parameters, a dataset with the wrong dimensions or with an action that is
     /// not an integer in `0..A` (naming episode and step), or a Hessian that is not positive
     /// definite (possible only with `λ = 0`).
     pub fn fit(&self, template: &GibbsPolicy, data: &Dataset) -> Result<GibbsFit> {
@@ -474,7 +474,7 @@ mod tests {
             grad.iter()
                 .all(|g| g.abs() <= 1e-10 * fit.objective.abs().max(1.0))
         );
-        // Ten samples (one partial episode in settings §8) work too.
+        // Ten samples (one partial episode in docs/method.md §8) work too.
         let tiny = data.prefix(1).unwrap();
         let mut b = DatasetBuilder::new(2, 1, 1);
         for t in 0..10 {
@@ -544,7 +544,7 @@ mod tests {
     }
 
     #[test]
-    fn bad_data_and_settings_are_typed_errors() {
+    fn bad_data_and_options_are_typed_errors() {
         let template = GibbsPolicy::mountain_car(vec![0.0; 6]).unwrap();
         let mut b = DatasetBuilder::new(2, 1, 1);
         b.push_step(&[0.0, 0.0], &[0.0], &[0.0]).unwrap();

@@ -15,7 +15,7 @@
 //!   action) and its penalized MLE by Newton's method ([`GibbsMle`]).
 //!
 //! The fits implement the paper's section "Approximated Expert's Policy Parameters"
-//! (`θ̂ = argmax_θ Π_t π_θ(a_t|s_t)`) with the settings of `settings.md` §7.4 (Gaussian, fixed
+//! (`θ̂ = argmax_θ Π_t π_θ(a_t|s_t)`) with the parameters of `docs/method.md` §7.4 (Gaussian, fixed
 //! variance 2; linear, degree-3 polynomial and 5-RBF means) and §8 (mountain-car Gibbs policy,
 //! `λ = 1e-2`). Every score is analytic and written into a caller-provided buffer, so estimators
 //! can evaluate it per step without allocating.

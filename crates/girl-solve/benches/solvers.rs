@@ -8,7 +8,7 @@ use girl_gradient::Estimator;
 use girl_solve::{GeneralGirl, Girl, LinearReward, Pgirl, PlaneVariant};
 use std::hint::black_box;
 
-/// Table 1's weights for 5-D (settings §7.3); uniform weights otherwise.
+/// Table 1's weights for 5-D (docs/method.md §7.3); uniform weights otherwise.
 fn weights(dim: usize) -> Vec<f64> {
     if dim == 5 {
         vec![0.0188, 0.2683, 0.0816, 0.5197, 0.1116]
@@ -101,7 +101,7 @@ fn paper_faithful(c: &mut Criterion) {
 }
 
 /// The two parts of the end-to-end time, separately: the estimator pass and the data
-/// pre-processing of settings §4 step 2a.
+/// pre-processing of docs/method.md §4 step 2a.
 fn components(c: &mut Criterion) {
     let mut g = c.benchmark_group("components_5d_1000ep");
     g.sample_size(20);

@@ -1,4 +1,4 @@
-//! The error bound of Theorem 2 (paper, "Approximate Case"; settings §6).
+//! The error bound of Theorem 2 (paper, "Approximate Case"; docs/method.md §6).
 //!
 //! If the expert is optimal for a linear reward with weights `ω_E` and each estimated column
 //! satisfies `‖∇_θJ_i − ĝ_i‖₂ ≤ ε_i`, then the simplex-normalized PGIRL output obeys
@@ -10,11 +10,11 @@ use faer::Mat;
 use crate::linalg::{check_finite, right_svd};
 use crate::{Result, SolveError};
 
-/// Default confidence parameter `δ = 0.05` of [`data_driven_epsilon`] (settings §6).
+/// Default confidence parameter `δ = 0.05` of [`data_driven_epsilon`] (docs/method.md §6).
 pub const DEFAULT_CONFIDENCE_DELTA: f64 = 0.05;
 
 /// Relative threshold of the affine-rank test: the points are degenerate when
-/// `σ_min(E) ≤ 1e-12·σ_max(E)` (settings §6).
+/// `σ_min(E) ≤ 1e-12·σ_max(E)` (docs/method.md §6).
 pub const AFFINE_RANK_TOL: f64 = 1e-12;
 
 /// The inradius `ρ̄` of the simplex spanned by the columns of a Jacobian.
@@ -27,7 +27,7 @@ pub struct Inradius {
     pub degenerate: bool,
 }
 
-/// `ρ̄` of settings §6 for the `q` columns `ĝ_i` of `d` (`d × q`): for points in general position
+/// `ρ̄` of docs/method.md §6 for the `q` columns `ĝ_i` of `d` (`d × q`): for points in general position
 /// the hull is a `(q−1)`-simplex with inradius `(q−1)·V_{q−1} / Σ_facets V_{q−2}`,
 /// `V_m = √det(EᵀE)/m! = Π σ_i(E)/m!` with `E` the `m` edge vectors from one vertex (products
 /// taken in log space). `q = 2`: half the segment length. If `σ_min(E) ≤ 1e-12·σ_max(E)` (or
@@ -140,8 +140,8 @@ pub fn error_bound(d: &Mat<f64>, epsilons: &[f64]) -> Result<ErrorBound> {
     })
 }
 
-/// Data-driven error radii at confidence `1 − δ` (settings §6): `ε_i = √(q·tr(Ĉ_i)/(N·δ))`,
-/// `Ĉ_i` the per-episode covariance of column `i` (settings §3; the covariance of the mean is
+/// Data-driven error radii at confidence `1 − δ` (docs/method.md §6): `ε_i = √(q·tr(Ĉ_i)/(N·δ))`,
+/// `Ĉ_i` the per-episode covariance of column `i` (docs/method.md §3; the covariance of the mean is
 /// `Ĉ_i/N`). Distribution-free: Markov's inequality on `‖ĝ_i − E ĝ_i‖²` with a union bound
 /// over the `q` columns. `q = covariances.len()`; for eNAC the target is `x*_i` (§3).
 ///

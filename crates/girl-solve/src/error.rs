@@ -31,7 +31,7 @@ pub enum SolveError {
         /// Number found in the other input.
         found: usize,
     },
-    /// Feature pre-processing (settings §4 step 2) dropped every feature.
+    /// Feature pre-processing (docs/method.md §4 step 2) dropped every feature.
     #[error("feature pre-processing dropped every reward feature")]
     AllFeaturesDropped,
     /// A parameter is outside its valid range.
@@ -45,7 +45,7 @@ pub enum SolveError {
     /// A matrix decomposition failed (faer's SVD did not converge).
     #[error("decomposition failed: {0}")]
     Decomposition(String),
-    /// The sparsest-member search (settings §4 step 5) found no support whose restricted null
+    /// The sparsest-member search (docs/method.md §4 step 5) found no support whose restricted null
     /// space is one-dimensional.
     #[error("no support with a one-dimensional restricted null space was found")]
     NoValidSupport,

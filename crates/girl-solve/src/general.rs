@@ -1,5 +1,5 @@
 //! GIRL with a general parametric reward `R(s, a; ω)`: the paper-faithful, derivative-free mode
-//! of settings §5 (used for Table 1) and the general path for rewards non-linear in `ω`.
+//! of docs/method.md §5 (used for Table 1) and the general path for rewards non-linear in `ω`.
 //!
 //! One evaluation = one pass of the chosen policy-gradient estimator over all trajectories with
 //! the scalar reward `R(·; ω)`, giving `ĝ(ω)` and `C(ω) = ½‖ĝ(ω)‖²` (paper eq. (1), `x = y = 2`).
@@ -13,7 +13,7 @@
 //! of `C(Π_Δ(z))`; switching both off gives the literal §5 search.
 //!
 //! Convexity: for rewards affine in `ω` the objective is convex (one start suffices). The
-//! paper's Lemma 1 extends this to rewards convex in `ω`, which is false (settings §5), so for
+//! paper's Lemma 1 extends this to rewards convex in `ω`, which is false (docs/method.md §5), so for
 //! non-linear rewards the search is local: by default 8 starts (the centre plus 7 draws from a
 //! fixed-seed ChaCha8 stream), best objective returned.
 
@@ -27,7 +27,7 @@ use crate::simplex::project_onto_simplex;
 use crate::{Result, SolveError};
 
 /// A reward `R(s, a; ω)` with parameters `ω ∈ R^q`, evaluated on the steps of a dataset's
-/// episodes (settings §1: on the pre-step state; the episode gives access to states, actions and
+/// episodes (docs/method.md §1: on the pre-step state; the episode gives access to states, actions and
 /// the stored reward features).
 ///
 /// Implementations are called once per step per objective evaluation and must not allocate.
@@ -54,7 +54,7 @@ pub trait ParametricReward {
 }
 
 /// The linear reward `R(s, a; ω) = ωᵀφ(s, a)` over the dataset's stored reward features
-/// (settings §1). With it, `ĝ(ω) = Dω` exactly (the estimators are linear in the reward), so the
+/// (docs/method.md §1). With it, `ĝ(ω) = Dω` exactly (the estimators are linear in the reward), so the
 /// paper-faithful search and [`Girl`](crate::Girl) minimize the same objective.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LinearReward {
@@ -288,7 +288,7 @@ pub struct GeneralGirlResult {
 /// independent of any data seed; the sparsest-member search uses stream 0 of the same seed).
 pub const MULTI_START_SEED: u64 = 0x5A4D1F;
 
-/// GIRL with a general reward, paper-faithful mode (settings §5): derivative-free Nelder–Mead
+/// GIRL with a general reward, paper-faithful mode (docs/method.md §5): derivative-free Nelder–Mead
 /// on `C(ω) = ½‖ĝ(ω)‖²`, one estimator pass per evaluation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneralGirl {
@@ -305,7 +305,7 @@ pub struct GeneralGirl {
 }
 
 impl GeneralGirl {
-    /// Defaults of settings §5: simplex domain, 500 evaluations per start, spread tolerance
+    /// Defaults of docs/method.md §5: simplex domain, 500 evaluations per start, spread tolerance
     /// `1e-12`, initial steps 0.1, 1 start for affine rewards and 8 otherwise.
     pub fn new(estimator: Estimator, gamma: f64) -> Self {
         Self {
@@ -353,7 +353,7 @@ impl GeneralGirl {
         self
     }
 
-    /// Restart rule (default on). When the spread test of settings §5 fires, Nelder–Mead is
+    /// Restart rule (default on). When the spread test of docs/method.md §5 fires, Nelder–Mead is
     /// restarted from the mapped best point `map(z_best)` (for the simplex: the projected
     /// weights) with fresh initial steps; the search has converged only when a restart brings
     /// no decrease of `C_best` beyond the spread tolerance. Evaluations count against the same
@@ -450,7 +450,7 @@ impl GeneralGirl {
 
     /// `∇_ω C = ĝ(ω)ᵀ ∂ĝ/∂ω`, with `∂ĝ/∂ω` (`d × q`) the estimator applied to the reward
     /// gradient `∂R/∂ω` (the estimators are linear in the reward). Counts as `1 + q` evaluations
-    /// in the sense of settings §5. Returns `(C, ∇_ω C)`.
+    /// in the sense of docs/method.md §5. Returns `(C, ∇_ω C)`.
     pub fn objective_gradient<P, R>(
         &self,
         data: &Dataset,

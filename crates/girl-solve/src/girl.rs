@@ -1,4 +1,4 @@
-//! Linear GIRL on a cached Jacobian (settings §5, "Linear fast mode"; paper eq. (1)).
+//! Linear GIRL on a cached Jacobian (docs/method.md §5, "Linear fast mode"; paper eq. (1)).
 
 use faer::{Mat, MatRef};
 use girl_mdp::Dataset;
@@ -12,7 +12,7 @@ use crate::preprocess::{
 use crate::qp::simplex_least_squares;
 use crate::{Result, SolveError};
 
-/// The norm `x` of the GIRL objective `(1/y)‖Dω‖_x^y` (settings §5).
+/// The norm `x` of the GIRL objective `(1/y)‖Dω‖_x^y` (docs/method.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum GirlNorm {
     /// `x = 1`: an LP, `min Σ t_p s.t. −t ≤ Dω ≤ t`, `ω ∈ Δ`.
@@ -44,7 +44,7 @@ pub enum GirlTermination {
     Optimal,
     /// Optimal, but the minimizer is not unique (`G` singular on the optimal face: duplicated
     /// features, `q > d`): the minimizer of `‖ω‖₂ `, from the problem regularized with
-    /// `G + δI` (settings §5).
+    /// `G + δI` (docs/method.md §5).
     OptimalMinNorm,
     /// The active-set or simplex iteration cap was reached; the last feasible iterate is
     /// returned.
@@ -56,7 +56,7 @@ pub enum GirlTermination {
 pub struct GirlDiagnostics {
     /// Features kept by pre-processing (original indices, increasing).
     pub kept: Vec<usize>,
-    /// Features removed by pre-processing, with the rule (settings §4 step 2).
+    /// Features removed by pre-processing, with the rule (docs/method.md §4 step 2).
     pub dropped: Vec<DroppedFeature>,
     /// Active-set iterations (QP) or simplex pivots (LP).
     pub iterations: usize,
@@ -83,7 +83,7 @@ pub struct GirlResult {
     pub diagnostics: GirlDiagnostics,
 }
 
-/// Linear GIRL (settings §5): `ω^A = argmin_{ω∈Δ} (1/y)‖Dω‖_x^y`, on a cached `D` after the
+/// Linear GIRL (docs/method.md §5): `ω^A = argmin_{ω∈Δ} (1/y)‖Dω‖_x^y`, on a cached `D` after the
 /// pre-processing of §4 step 2. `y` does not change the minimizer.
 ///
 /// - `x = 2`: exact primal active-set method on the `k × k` problem (each face a least-squares
@@ -262,7 +262,7 @@ impl Girl {
     }
 }
 
-/// The LPs of settings §5 on `D` scaled to unit max-entry. Variables
+/// The LPs of docs/method.md §5 on `D` scaled to unit max-entry. Variables
 /// `[ω (k), t (d or 1), s⁺ (d), s⁻ (d)]`, rows `Dω − t + s⁺ = 0`, `−Dω − t + s⁻ = 0`,
 /// `1ᵀω = 1`.
 fn lp_girl(d: MatRef<'_, f64>, norm: GirlNorm) -> (Vec<f64>, usize, GirlTermination) {

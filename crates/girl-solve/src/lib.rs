@@ -4,21 +4,21 @@
 //! What belongs here: everything that turns a policy-gradient Jacobian `D = D_θJ ∈ R^{d×q}`
 //! (or, for GIRL with a general reward, a dataset, a policy, a reward model and an estimator)
 //! into reward weights with diagnostics:
-//! - feature pre-processing of settings §4 step 2 ([`preprocess_jacobian`],
+//! - feature pre-processing of docs/method.md §4 step 2 ([`preprocess_jacobian`],
 //!   [`preprocess_dataset`]);
-//! - [`Pgirl`], settings §4 (Gram plane or min-norm direction, sparsest member or
+//! - [`Pgirl`], docs/method.md §4 (Gram plane or min-norm direction, sparsest member or
 //!   max-expert-value selection, the sign rule);
-//! - [`Girl`], linear GIRL on a cached `D`, settings §5 (exact active-set QP for `x = 2`,
+//! - [`Girl`], linear GIRL on a cached `D`, docs/method.md §5 (exact active-set QP for `x = 2`,
 //!   simplex-method LP for `x ∈ {1, ∞}`);
 //! - [`GeneralGirl`], GIRL with a general reward [`ParametricReward`] (paper-faithful
-//!   Nelder–Mead mode of settings §5, one `girl-gradient` estimator pass per evaluation);
-//! - the Theorem 2 error bound, settings §6 ([`inradius`], [`theorem2_bound`], [`error_bound`],
+//!   Nelder–Mead mode of docs/method.md §5, one `girl-gradient` estimator pass per evaluation);
+//! - the Theorem 2 error bound, docs/method.md §6 ([`inradius`], [`theorem2_bound`], [`error_bound`],
 //!   [`data_driven_epsilon`]).
 //!
 //! Invariants: this crate performs no I/O, prints nothing and draws no random numbers except
 //! two fixed-seed `ChaCha8Rng` streams, independent of any data seed: the starts of the
-//! sparsest-member local search (seed `0x5A4D1F`, stream 0; settings §4 step 5) and the 7
-//! random starts of the non-linear GIRL search (same seed, stream 1; settings §5). Every tolerance of the spec is a named parameter with the spec's value
+//! sparsest-member local search (seed `0x5A4D1F`, stream 0; docs/method.md §4 step 5) and the 7
+//! random starts of the non-linear GIRL search (same seed, stream 1; docs/method.md §5). Every tolerance of the spec is a named parameter with the spec's value
 //! as its default. Weights are always returned on the simplex `Δ^{q−1}` in the caller's
 //! feature numbering, dropped features at 0.
 

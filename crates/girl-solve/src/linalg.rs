@@ -5,7 +5,7 @@ use faer::{Mat, MatRef};
 
 use crate::{Result, SolveError};
 
-/// Machine epsilon used in every relative rank test: `2.2e-16` (settings §4 step 4).
+/// Machine epsilon used in every relative rank test: `2.2e-16` (docs/method.md §4 step 4).
 pub const RANK_EPS: f64 = 2.2e-16;
 
 /// The singular values (non-increasing, `min(rows, cols)` of them) and the **full** right
@@ -48,7 +48,7 @@ pub(crate) fn thin_svd(m: MatRef<'_, f64>) -> Result<(Mat<f64>, Vec<f64>, Mat<f6
     Ok((svd.U().to_owned(), s, svd.V().to_owned()))
 }
 
-/// Numerical rank `#{σ_i > max(rows, cols)·σ_max·eps}` (settings §4 step 4). `s` must be
+/// Numerical rank `#{σ_i > max(rows, cols)·σ_max·eps}` (docs/method.md §4 step 4). `s` must be
 /// non-increasing; an all-zero matrix has rank 0.
 pub(crate) fn numerical_rank(s: &[f64], rows: usize, cols: usize, eps: f64) -> usize {
     let smax = s.first().copied().unwrap_or(0.0);

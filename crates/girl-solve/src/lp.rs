@@ -1,5 +1,5 @@
 //! A small dense two-phase simplex method with Bland's rule, for the linear programs of
-//! settings §5 (`x ∈ {1, ∞}`) and §8 (`MaxExpertValue`). Sizes here are tens of rows and
+//! docs/method.md §5 (`x ∈ {1, ∞}`) and §8 (`MaxExpertValue`). Sizes here are tens of rows and
 //! columns, so a tableau is the simplest exact method; Bland's rule rules out cycling on the
 //! highly degenerate programs (`Dω ± t` rows with zero right-hand side).
 

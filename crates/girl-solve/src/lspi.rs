@@ -1,5 +1,5 @@
 //! Least-squares policy iteration (LSPI; Lagoudakis & Parr, JMLR 2003) with LSTDQ on
-//! action-block features, for solving a recovered reward (settings §8 "Solving a recovered
+//! action-block features, for solving a recovered reward (docs/method.md §8 "Solving a recovered
 //! reward").
 //!
 //! **Features.** A state basis `ψ(s) ∈ R^k` (any [`StateBasis`]; for mountain car the 49 RBFs
@@ -13,7 +13,7 @@
 //! ```
 //!
 //! with, for a non-terminal transition, `φ̄′_i = φ(s′_i, π(s′_i))` and `y_i = r(s_i, a_i)`.
-//! **Terminal transitions** (settings §8 Decision: the goal is absorbing, the car stays there and
+//! **Terminal transitions** (docs/method.md §8 Decision: the goal is absorbing, the car stays there and
 //! keeps receiving the reward of `s′`): `φ̄′_i = 0` and
 //! `y_i = r(s_i, a_i) + γ r̄(s′_i)/(1 − γ)` with `r̄(s′) = max_b r(s′, b)` (`= r̂(s′)` for a
 //! state reward).
@@ -39,11 +39,11 @@ use girl_policy::StateBasis;
 
 use crate::{Result, SolveError};
 
-/// Default LSTDQ ridge `ρ = 1e-6` (settings §8).
+/// Default LSTDQ ridge `ρ = 1e-6` (docs/method.md §8).
 pub const DEFAULT_LSPI_RIDGE: f64 = 1e-6;
-/// Default cap on policy-improvement iterations, 120 (settings §8).
+/// Default cap on policy-improvement iterations, 120 (docs/method.md §8).
 pub const DEFAULT_LSPI_MAX_ITERATIONS: usize = 120;
-/// Default weight-change threshold `‖Δw‖₂ ≤ 1e-8` (settings §8).
+/// Default weight-change threshold `‖Δw‖₂ ≤ 1e-8` (docs/method.md §8).
 pub const DEFAULT_LSPI_WEIGHT_TOLERANCE: f64 = 1e-8;
 
 /// Clears the upper halves of the vector registers after faer's matrix products.
@@ -277,7 +277,7 @@ impl<F: Fn(&[f64], usize) -> f64> Reward for F {
     }
 }
 
-/// A linear state reward `r̂(s) = Σ_c ω_c ψ_c(s)` (settings §8: `ω` from an IRL method, `ψ` the
+/// A linear state reward `r̂(s) = Σ_c ω_c ψ_c(s)` (docs/method.md §8: `ω` from an IRL method, `ψ` the
 /// 49 reward RBFs). Evaluation allocates one buffer per call.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinearStateReward<B> {
@@ -479,7 +479,7 @@ impl<B: StateBasis> girl_mdp::ActionSampler for GreedyPolicy<B> {
     }
 }
 
-/// LSPI settings (settings §8 defaults: `γ = 0.9`, ridge `1e-6`, 120 iterations, `‖Δw‖₂ ≤
+/// LSPI parameters (docs/method.md §8 defaults: `γ = 0.9`, ridge `1e-6`, 120 iterations, `‖Δw‖₂ ≤
 /// 1e-8`).
 ///
 /// ```
@@ -496,7 +496,7 @@ pub struct Lspi {
 }
 
 impl Lspi {
-    /// Settings §8 defaults with discount `gamma ∈ (0, 1)`.
+    /// docs/method.md §8 defaults with discount `gamma ∈ (0, 1)`.
     pub fn new(gamma: f64) -> Self {
         Self {
             gamma,
@@ -656,7 +656,7 @@ impl Lspi {
             }
         }
         Ok(LspiProblem {
-            settings: *self,
+            options: *self,
             basis: basis.clone(),
             n_actions,
             k,
@@ -709,7 +709,7 @@ impl LspiResult {
 /// A sample set prepared for LSPI ([`Lspi::prepare`]): solve any number of rewards on it.
 #[derive(Debug, Clone)]
 pub struct LspiProblem<B> {
-    settings: Lspi,
+    options: Lspi,
     basis: B,
     n_actions: usize,
     k: usize,
@@ -771,7 +771,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
                 ),
             ));
         }
-        let gamma = self.settings.gamma;
+        let gamma = self.options.gamma;
         let (k, na) = (self.k, self.n_actions);
         let dim = na * k;
         let mut b = Mat::<f64>::zeros(dim, 1);
@@ -792,7 +792,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
         let mut prev_actions: Option<Vec<usize>> = None;
         let mut policy_changes = Vec::new();
         let mut a_mat = Mat::<f64>::zeros(dim, dim);
-        for iteration in 1..=self.settings.max_iterations {
+        for iteration in 1..=self.options.max_iterations {
             let actions = self.greedy_next_actions(&w);
             if let Some(prev) = &prev_actions {
                 let changed = prev.iter().zip(&actions).filter(|(x, y)| x != y).count();
@@ -818,7 +818,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
                 .sqrt();
             w = w_new;
             prev_actions = Some(actions);
-            if dw <= self.settings.weight_tolerance {
+            if dw <= self.options.weight_tolerance {
                 return Ok(LspiResult {
                     weights: w,
                     iterations: iteration,
@@ -827,7 +827,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
                 });
             }
         }
-        let iterations = self.settings.max_iterations;
+        let iterations = self.options.max_iterations;
         Ok(LspiResult {
             weights: w,
             iterations,
@@ -902,7 +902,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
                     Accum::Add,
                     l.transpose(),
                     r.as_ref(),
-                    -self.settings.gamma,
+                    -self.options.gamma,
                     Par::Seq,
                 );
             }
@@ -914,7 +914,7 @@ impl<B: StateBasis + Clone> LspiProblem<B> {
         let dim = a.nrows();
         let mut m = a.clone();
         for i in 0..dim {
-            m[(i, i)] += self.settings.ridge;
+            m[(i, i)] += self.options.ridge;
         }
         let x = m.partial_piv_lu().solve(b);
         clear_simd_upper_state();

@@ -1,4 +1,4 @@
-//! PGIRL (plane GIRL) for linear rewards: settings §4, paper section "Linear Reward Settings".
+//! PGIRL (plane GIRL) for linear rewards: docs/method.md §4, paper section "Linear Reward Settings".
 
 use faer::{Mat, MatRef};
 use girl_mdp::Dataset;
@@ -14,7 +14,7 @@ use crate::simplex::{SIGN_ZERO_TOL, normalize_to_simplex};
 use crate::sparsest::{SearchMode, SparsestOptions, complement_rows, sparsest_member};
 use crate::{Result, SolveError};
 
-/// Which matrix's null space gives the weights (settings §4 step 4).
+/// Which matrix's null space gives the weights (docs/method.md §4 step 4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PlaneVariant {
     /// The paper's construction: `G = DᵀD`, `X = (k−1) × k` with rows `G_j − G_k`, ω spanning
@@ -28,7 +28,7 @@ pub enum PlaneVariant {
     MinNormDirection,
 }
 
-/// How one member of a null space of dimension `m > 1` is chosen (settings §4 step 5, §8).
+/// How one member of a null space of dimension `m > 1` is chosen (docs/method.md §4 step 5, §8).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub enum NullSpaceSelection {
     /// The sparsest member (§4 step 5): minimize `(Σ√|ω_j|)²/‖ω‖₁` over the null space.
@@ -46,7 +46,7 @@ pub enum NullSpaceSelection {
     },
 }
 
-/// Which branch of settings §4 produced the weights.
+/// Which branch of docs/method.md §4 produced the weights.
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum Branch {
@@ -84,7 +84,7 @@ pub enum Branch {
     },
 }
 
-/// Diagnostics of one PGIRL solve (settings §4 step 7).
+/// Diagnostics of one PGIRL solve (docs/method.md §4 step 7).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PgirlDiagnostics {
     /// Features kept by pre-processing (original indices, increasing); `k = kept.len()`.
@@ -113,7 +113,7 @@ pub struct PgirlDiagnostics {
     /// `‖·‖₁ = 1`, length `q` (dropped features 0).
     pub raw: Vec<f64>,
     /// With data (`solve_with_data`): `Some(true)` when the null space has dimension `> 1` and
-    /// `N < min(d, k)`, so `rank(D) ≤ N` (`≤ N − 1` with baselines, settings §3) could not
+    /// `N < min(d, k)`, so `rank(D) ≤ N` (`≤ N − 1` with baselines, docs/method.md §3) could not
     /// reach the structural rank; `None` for Jacobian-only calls.
     pub rank_limited_by_episodes: Option<bool>,
 }
@@ -127,14 +127,14 @@ pub struct PgirlResult {
     pub diagnostics: PgirlDiagnostics,
 }
 
-/// PGIRL (settings §4): feature pre-processing, the Gram-plane (or min-norm) null space with a
+/// PGIRL (docs/method.md §4): feature pre-processing, the Gram-plane (or min-norm) null space with a
 /// relative rank tolerance, the sparsest-member (or max-expert-value) selection when the null
 /// space has dimension `> 1`, and the sign rule of step 6. Cost `O(q²d + q³)` given `D`.
 ///
 /// ```
 /// use faer::Mat;
 /// use girl_solve::Pgirl;
-/// // settings §9: the exact 2-D Jacobian for ω_E = (0.3, 0.7).
+/// // docs/method.md §9: the exact 2-D Jacobian for ω_E = (0.3, 0.7).
 /// let d = Mat::from_fn(2, 2, |i, j| [[-158.0775, 67.7475], [112.6202, -48.2658]][i][j]);
 /// let r = Pgirl::new().solve(&d).unwrap();
 /// assert!((r.weights[0] - 0.3).abs() < 1e-4 && (r.weights[1] - 0.7).abs() < 1e-4);
@@ -413,7 +413,7 @@ impl Pgirl {
     }
 }
 
-/// The expert's discounted feature expectation `μ̂ = (1/N) Σ_i Σ_t γᵗ φ(s_t, a_t)` (settings §8,
+/// The expert's discounted feature expectation `μ̂ = (1/N) Σ_i Σ_t γᵗ φ(s_t, a_t)` (docs/method.md §8,
 /// the objective of `MaxExpertValue`), length `q`.
 pub fn expert_feature_expectations(data: &Dataset, gamma: f64) -> Result<Vec<f64>> {
     if !(gamma > 0.0 && gamma <= 1.0) {

@@ -1,4 +1,4 @@
-//! Feature pre-processing, settings §4 step 2 (shared by PGIRL and linear GIRL).
+//! Feature pre-processing, docs/method.md §4 step 2 (shared by PGIRL and linear GIRL).
 //!
 //! The paper ("Handling Degeneracy") eliminates linearly dependent features, features never
 //! active under the policy and constant features. It acts on **features**, never on `rank(D)`
@@ -52,11 +52,11 @@ pub enum DropReason {
 pub struct DroppedFeature {
     /// 0-based feature index in the caller's numbering.
     pub index: usize,
-    /// The rule of settings §4 step 2 that removed it.
+    /// The rule of docs/method.md §4 step 2 that removed it.
     pub reason: DropReason,
 }
 
-/// Tolerances of settings §4 step 2. Every field is a named parameter with the spec's value as
+/// Tolerances of docs/method.md §4 step 2. Every field is a named parameter with the spec's value as
 /// its default.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PreprocessOptions {
@@ -64,7 +64,7 @@ pub struct PreprocessOptions {
     pub zero_gradient_tol: f64,
     /// §4 step 2b: columns with `cos ≥ 1 − parallel_tol` are parallel. Default `1e-12`.
     ///
-    /// Only same-direction columns count (`cos ≥ 1 − tol`, not `|cos|`). settings.md writes
+    /// Only same-direction columns count (`cos ≥ 1 − tol`, not `|cos|`). A literal reading of the paper's rule uses
     /// `|cos|`, but two **anti**-parallel columns are exactly the 2-D optimal-expert case of
     /// §9 (`D ω_E = 0` with both weights positive): dropping one of them is the rank-pruning
     /// pitfall that the Decision of §4 step 2c forbids. A positively parallel pair cannot
@@ -166,7 +166,7 @@ impl FeatureSelection {
     }
 }
 
-/// Settings §4 step 2b, for Jacobian-only calls: drop column r if
+/// docs/method.md §4 step 2b, for Jacobian-only calls: drop column r if
 /// `‖D_r‖₂ ≤ zero_gradient_tol·max_s ‖D_s‖₂`; among parallel columns (`cos ≥ 1 − parallel_tol`,
 /// see [`PreprocessOptions::parallel_tol`] for why anti-parallel columns are kept) keep the
 /// lowest index. Never prunes on `rank(D)` (§4 step 2c).
@@ -216,7 +216,7 @@ pub fn preprocess_jacobian(
     FeatureSelection::from_drops(q, dropped)
 }
 
-/// Settings §4 step 2a, on the per-step reward features of a dataset (`total_steps × q`,
+/// docs/method.md §4 step 2a, on the per-step reward features of a dataset (`total_steps × q`,
 /// step-major), in this order:
 /// 1. drop feature r if its column is identically 0 (every entry exactly 0);
 /// 2. if all episodes have the same length and none is terminal, drop r if it is constant:

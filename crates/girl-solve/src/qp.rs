@@ -1,4 +1,4 @@
-//! The simplex-constrained least-squares QP of linear GIRL (settings §5, `x = y = 2`):
+//! The simplex-constrained least-squares QP of linear GIRL (docs/method.md §5, `x = y = 2`):
 //! `min ½‖Dω‖² s.t. ω ≥ 0, Σω = 1`, by an exact primal active-set method.
 //!
 //! Stage 1 solves the strictly convex regularized problem `½‖Dω‖² + ½δ‖ω‖²`,
@@ -58,7 +58,7 @@ fn most_negative_multiplier(grad: &[f64], free: &[bool]) -> Option<(usize, f64)>
 }
 
 /// Solves `min ½‖Dω‖²` on the simplex; see the module docs. `delta_rel` is the relative
-/// regularization (`1e-12` in settings §5): `δ = delta_rel·tr(G)/k`.
+/// regularization (`1e-12` in docs/method.md §5): `δ = delta_rel·tr(G)/k`.
 pub(crate) fn simplex_least_squares(
     d: MatRef<'_, f64>,
     delta_rel: f64,

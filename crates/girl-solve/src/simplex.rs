@@ -1,7 +1,7 @@
-//! The unit simplex `Δ^{q−1} = {ω ≥ 0, Σω = 1}`: the sign and normalization rule of settings §4
+//! The unit simplex `Δ^{q−1} = {ω ≥ 0, Σω = 1}`: the sign and normalization rule of docs/method.md §4
 //! step 6, and the exact Euclidean projection used by the paper-faithful GIRL search (§5).
 
-/// Relative threshold of settings §4 step 6: entries with `|ω_j| ≤ 1e-12·‖ω‖₁` count as 0.
+/// Relative threshold of docs/method.md §4 step 6: entries with `|ω_j| ≤ 1e-12·‖ω‖₁` count as 0.
 pub const SIGN_ZERO_TOL: f64 = 1e-12;
 
 /// Outcome of [`normalize_to_simplex`].
@@ -16,7 +16,7 @@ pub struct SignNormalized {
     pub projected: bool,
 }
 
-/// Settings §4 step 6 (a Decision). Entries with `|ω_j| ≤ zero_tol·‖ω‖₁` are treated as 0.
+/// docs/method.md §4 step 6 (a Decision). Entries with `|ω_j| ≤ zero_tol·‖ω‖₁` are treated as 0.
 /// If all non-zero entries share a sign the result is `ω/Σω`. Otherwise `ω` is oriented so that
 /// its positive part has the larger ℓ1 mass (ties: the first non-zero entry is made positive),
 /// negatives are clipped to 0, the rest renormalized, and `projected = true`.
@@ -54,7 +54,7 @@ pub fn normalize_to_simplex(omega: &[f64], zero_tol: f64) -> Option<SignNormaliz
 /// Exact Euclidean projection onto the unit simplex,
 /// `Π_Δ(z) = argmin_{ω ∈ Δ} ‖ω − z‖₂ = max(z − τ, 0)` with `τ` from the sorted-prefix rule
 /// (Held, Wolfe & Crowder 1974; Duchi et al. 2008). Used by the Nelder–Mead search of
-/// settings §5 (`ω = Π_Δ(z)`).
+/// docs/method.md §5 (`ω = Π_Δ(z)`).
 pub fn project_onto_simplex(z: &[f64]) -> Vec<f64> {
     let mut u: Vec<f64> = z.to_vec();
     u.sort_by(|a, b| b.total_cmp(a));

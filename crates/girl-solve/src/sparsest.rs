@@ -1,4 +1,4 @@
-//! The sparsest member of a null space, settings §4 step 5.
+//! The sparsest member of a null space, docs/method.md §4 step 5.
 //!
 //! Minimize `f(ω) = (Σ_j √|ω_j|)² / ‖ω‖₁` (the squared ℓ½ quasi-norm under `‖ω‖₁ = 1`) over
 //! `span(Z) ∖ {0}`, `Z` a `k × m` orthonormal null basis. `f` is concave on each orthant, so a
@@ -19,7 +19,7 @@ use rand::{RngExt, SeedableRng};
 use crate::linalg::{numerical_rank, right_svd, select_columns};
 use crate::{Result, SolveError};
 
-/// How the sparsest member was searched (settings §4 step 5).
+/// How the sparsest member was searched (docs/method.md §4 step 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SearchMode {
     /// All `C(k, k−m+1)` supports were evaluated (at most `enumeration_limit`).
@@ -43,7 +43,7 @@ pub struct SparsestOptions {
     pub tie_tol: f64,
 }
 
-/// Default seed of the local search, settings §4 step 5.
+/// Default seed of the local search, docs/method.md §4 step 5.
 pub const SPARSEST_SEED: u64 = 0x5A4D1F;
 
 impl Default for SparsestOptions {

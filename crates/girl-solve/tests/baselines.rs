@@ -1,4 +1,4 @@
-//! The mountain-car baselines (settings §8) on a chain MDP where the expert ("always right") is
+//! The mountain-car baselines (docs/method.md §8) on a chain MDP where the expert ("always right") is
 //! optimal for a known reward: each recovered reward must make the expert's actions greedy,
 //! under LSPI and under exact value iteration.
 

@@ -1,4 +1,4 @@
-//! Theorem 2 (settings §6): perturb exact Jacobians by noise of column norm ≤ ε and check the
+//! Theorem 2 (docs/method.md §6): perturb exact Jacobians by noise of column norm ≤ ε and check the
 //! bound on every draw.
 mod common;
 
@@ -71,7 +71,7 @@ fn bound_holds_on_every_perturbed_draw() {
         }
     }
     assert!(informative > 200);
-    // settings §6 reports a worst error/bound of 0.70 over its trials.
+    // docs/method.md §6 reports a worst error/bound of 0.70 over its trials.
     assert!(worst_ratio < 1.0, "{worst_ratio}");
     eprintln!("worst error/bound over informative draws: {worst_ratio:.3} ({informative} draws)");
 }

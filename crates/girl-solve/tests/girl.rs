@@ -1,4 +1,4 @@
-//! Linear GIRL (settings §5) against independent truths.
+//! Linear GIRL (docs/method.md §5) against independent truths.
 mod common;
 
 use common::*;
@@ -304,7 +304,7 @@ proptest! {
 fn duplicated_gradient_column_with_data_splits_evenly() {
     // With data, pre-processing looks at the per-step features (§4 step 2a), which here are
     // independent; the Jacobian nevertheless has two equal columns, so the minimizer is not
-    // unique and GIRL returns the least-norm one, splitting the weight evenly (settings §5).
+    // unique and GIRL returns the least-norm one, splitting the weight evenly (docs/method.md §5).
     let w = [0.2, 0.7, 0.1];
     let d3 = exact_jacobian_inf(&optimal_gain(&w));
     let d = Mat::from_fn(3, 4, |i, j| if j < 3 { d3[(i, j)] } else { d3[(i, 1)] });

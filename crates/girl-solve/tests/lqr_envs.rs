@@ -12,7 +12,7 @@ use girl_solve::{
 #[test]
 fn girl_envs_jacobian_matches_the_closed_form() {
     // Two independent routes to the exact Jacobian (girl-envs' Lyapunov adjoint, and the
-    // per-dimension closed form of settings §2 in tests/common).
+    // per-dimension closed form of docs/method.md §2 in tests/common).
     let mut r = rng(1);
     for dim in [2, 3, 7] {
         let w = random_simplex(&mut r, dim);
@@ -60,7 +60,7 @@ fn exact_jacobians_from_girl_envs_recover_the_expert_dims_2_to_20() {
                 assert!(err < 1e-8, "dim {dim}: {err:e}");
                 worst_inf = worst_inf.max(err);
             }
-            // The 50-step Jacobian: the expert is not optimal for it, ≈1e-5 off (settings §2).
+            // The 50-step Jacobian: the expert is not optimal for it, ≈1e-5 off (docs/method.md §2).
             let d = lqr.exact_jacobian(&policy, Horizon::Finite(50)).unwrap();
             let err = linf(&Pgirl::new().solve(&d).unwrap().weights, &w);
             let err_girl = linf(&Girl::new().solve(&d).unwrap().weights, &w);

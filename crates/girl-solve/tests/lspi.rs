@@ -1,4 +1,4 @@
-//! LSPI / LSTDQ on a chain MDP whose optimal policies are known (settings §8 "Solving a
+//! LSPI / LSTDQ on a chain MDP whose optimal policies are known (docs/method.md §8 "Solving a
 //! recovered reward").
 
 mod chain;

@@ -1,4 +1,4 @@
-//! PGIRL (settings §4) against independent truths.
+//! PGIRL (docs/method.md §4) against independent truths.
 mod common;
 
 use common::*;
@@ -14,8 +14,8 @@ fn both_variants() -> [Pgirl; 2] {
 }
 
 #[test]
-fn settings_9_two_d_case() {
-    // The 4-decimal Jacobian of settings §9: ω_E = (0.3, 0.7). Rounding limits the match.
+fn reference_values_9_two_d_case() {
+    // The 4-decimal Jacobian of docs/method.md §9: ω_E = (0.3, 0.7). Rounding limits the match.
     let d = mat(&[&[-158.0775, 67.7475], &[112.6202, -48.2658]]);
     for p in both_variants() {
         let r = p.solve(&d).unwrap();
@@ -29,8 +29,8 @@ fn settings_9_two_d_case() {
 }
 
 #[test]
-fn closed_form_reproduces_settings_9() {
-    // The test helper's closed form against the reference numbers of settings §9.
+fn closed_form_reproduces_reference_values_9() {
+    // The test helper's closed form against the reference numbers of docs/method.md §9.
     let k = optimal_gain(&[0.3, 0.7]);
     assert!(linf(&k, &[-0.469941, -0.704217]) < 1e-6);
     let d = exact_jacobian_inf(&k);
@@ -77,7 +77,7 @@ fn exact_infinite_horizon_lqr_recovers_weights_dims_2_to_20() {
 #[test]
 fn exact_finite_horizon_lqr_is_about_1e5_off() {
     // The expert's gain is optimal for the infinite horizon, so D⁵⁰ω_E ≠ 0 and the recovered
-    // weights are ≈1e-5 off (settings §2). Measured: 1.6e-5 .. 6.6e-5 over dims 2..20.
+    // weights are ≈1e-5 off (docs/method.md §2). Measured: 1.6e-5 .. 6.6e-5 over dims 2..20.
     let mut r = rng(7);
     for dim in 2..=20 {
         let w = random_simplex(&mut r, dim);
@@ -131,7 +131,7 @@ fn plane_equals_closed_form_when_g_is_invertible() {
             non_negative_cases += 1;
             assert!(linf(&res.weights, &cf) < 1e-9);
             assert!(!res.diagnostics.projected);
-            // GIRL agrees with PGIRL whenever the closed form is non-negative (settings §4).
+            // GIRL agrees with PGIRL whenever the closed form is non-negative (docs/method.md §4).
             let girl = girl_solve::Girl::new().solve(&dm).unwrap();
             assert!(linf(&girl.weights, &cf) < 1e-9, "case {case}");
         } else {
@@ -492,7 +492,7 @@ fn errors_are_typed() {
 
 #[test]
 fn mountain_car_shape_six_by_forty_nine() {
-    // d = 6, q = 49 (settings §8): null space of dimension 43, C(49, 7) supports → the seeded
+    // d = 6, q = 49 (docs/method.md §8): null space of dimension 43, C(49, 7) supports → the seeded
     // local search; the member has the theoretical 7 non-zeros and lies in the null space.
     // MaxExpertValue solves one LP on the same null space.
     let mut r = rng(4);

@@ -1,4 +1,4 @@
-//! Closed forms for a Gaussian linear policy `a ~ N(K s, Σ)` on the LQR (settings.md §2–§3):
+//! Closed forms for a Gaussian linear policy `a ~ N(K s, Σ)` on the LQR (docs/method.md §2–§3):
 //! values, Jacobians, state second moments and the eNAC target.
 
 use faer::linalg::solvers::Solve;
@@ -151,7 +151,7 @@ impl Lqr {
     }
 
     /// The state second moments `M_t = E[s_t s_tᵀ]`, `t = 0..steps−1`, under `policy`:
-    /// `M_{t+1} = (A + BK) M_t (A + BK)ᵀ + BΣBᵀ` from `M₀ = E[s0 s0ᵀ]` (settings.md §2).
+    /// `M_{t+1} = (A + BK) M_t (A + BK)ᵀ + BΣBᵀ` from `M₀ = E[s0 s0ᵀ]` (docs/method.md §2).
     pub fn state_second_moments(
         &self,
         policy: &GaussianPolicy,
@@ -173,7 +173,7 @@ impl Lqr {
         symmetrized(&(&self.q[r] + k.transpose() * &self.r[r] * k))
     }
 
-    /// The backward recursion of settings.md §2 for objective `r`: `P⁽⁰⁾ = 0`, `c⁽⁰⁾ = 0`,
+    /// The backward recursion of docs/method.md §2 for objective `r`: `P⁽⁰⁾ = 0`, `c⁽⁰⁾ = 0`,
     /// `P⁽ʰ⁾ = Q_r + KᵀR_rK + γFᵀP⁽ʰ⁻¹⁾F`, `c⁽ʰ⁾ = tr(Σ(R_r + γBᵀP⁽ʰ⁻¹⁾B)) + γc⁽ʰ⁻¹⁾`.
     /// Returns `P⁽⁰⁾ … P⁽ᵀ⁾` and `c⁽ᵀ⁾`.
     pub(super) fn backward(
@@ -212,7 +212,7 @@ impl Lqr {
     }
 
     /// Exact `J_1 … J_q` (reward features are negative costs, so every `J_r ≤ 0`) of a Gaussian
-    /// policy `a ~ N(K s, Σ)` (`MeanModel::Diagonal` or `Linear`), from settings.md §2 with
+    /// policy `a ~ N(K s, Σ)` (`MeanModel::Diagonal` or `Linear`), from docs/method.md §2 with
     /// `F = A + BK`, `M₀ = E[s0 s0ᵀ]`:
     ///
     /// - [`Horizon::Infinite`]: `J_r = −[tr(P_r M₀) + tr(Σ(R_r + γBᵀP_rB))/(1 − γ)]`, `P_r` the
@@ -284,7 +284,7 @@ impl Lqr {
 
     /// Exact Jacobian `D` (`d × q`): `D[p][r] = ∂J_r/∂θ_p`, rows in the policy's θ order
     /// (`∂J/∂K_pp` for `MeanModel::Diagonal`, the row-major entries of `∂J/∂K` for `Linear`),
-    /// columns the objectives (settings.md §1–§2). With `E_r(P) = R_rK + γBᵀPF`:
+    /// columns the objectives (docs/method.md §1–§2). With `E_r(P) = R_rK + γBᵀPF`:
     ///
     /// - [`Horizon::Infinite`]: differentiating the Lyapunov equation gives
     ///   `dP = Σ_k γ^k F^{kᵀ} (dKᵀE_r + E_rᵀdK) F^k` with `P = P_r`, and
@@ -345,7 +345,7 @@ impl Lqr {
     }
 
     /// The discounted Fisher matrix `F_γ = Σ_{t<T} γ^t E[g_t g_tᵀ]` (`d × d`, unnormalised) over
-    /// the episode length `T =` [`horizon`](Self::horizon) (settings.md §3), with
+    /// the episode length `T =` [`horizon`](Self::horizon) (docs/method.md §3), with
     /// `g_t = ∇_θ log π(a_t|s_t)`. The whitened residual `Σ⁻¹(a − Ks)` is independent of `s`
     /// with covariance `Σ⁻¹`, so `E[g_t g_tᵀ] = Σ⁻¹ ∘ M_t` (Hadamard) for `MeanModel::Diagonal`
     /// and `Σ⁻¹ ⊗ M_t` (θ row-major) for `MeanModel::Linear`, `M_t = E[s_t s_tᵀ]`.
@@ -355,13 +355,13 @@ impl Lqr {
 
     /// The eNAC normal matrix `Σ_{t<T} γ^{2t} E[g_t g_tᵀ]` (`d × d`): the population
     /// `E[ψψᵀ]` of the discounted score sum `ψ = Σ_t γ^t g_t` (cross terms vanish because
-    /// `E[g_t | history] = 0`), settings.md §3. Same closed form of `E[g_t g_tᵀ]` as
+    /// `E[g_t | history] = 0`), docs/method.md §3. Same closed form of `E[g_t g_tᵀ]` as
     /// [`discounted_fisher`](Self::discounted_fisher).
     pub fn enac_normal_matrix(&self, policy: &GaussianPolicy) -> Result<Mat<f64>> {
         self.score_moment_sum(policy, 2)
     }
 
-    /// The eNAC cross moment `E[ψ R_r] = Σ_{t<T} γ^t ∂J_r/∂θ⁽ᵗ⁾` (`d × q`), settings.md §3, where
+    /// The eNAC cross moment `E[ψ R_r] = Σ_{t<T} γ^t ∂J_r/∂θ⁽ᵗ⁾` (`d × q`), docs/method.md §3, where
     /// `∂J_r/∂θ⁽ᵗ⁾` is the gradient with respect to the parameters used at step `t` only:
     /// `−2γ^t (R_rK + γBᵀP_r⁽ᵀ⁻ᵗ⁻¹⁾F) M_t` restricted to θ (see
     /// [`exact_jacobian`](Self::exact_jacobian)), `T =` [`horizon`](Self::horizon).
@@ -376,7 +376,7 @@ impl Lqr {
         Ok(out)
     }
 
-    /// The population least-squares slope that eNAC converges to (settings.md §3):
+    /// The population least-squares slope that eNAC converges to (docs/method.md §3):
     /// `x* = (Σ_{t<T} γ^{2t} E[g_t g_tᵀ])⁻¹ Σ_{t<T} γ^t ∂J_r/∂θ⁽ᵗ⁾` (`d × q`), i.e.
     /// [`enac_normal_matrix`](Self::enac_normal_matrix)⁻¹ ·
     /// [`enac_cross_moment`](Self::enac_cross_moment), over `T =` [`horizon`](Self::horizon)

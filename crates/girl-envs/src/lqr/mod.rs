@@ -1,4 +1,4 @@
-//! The multi-objective linear-quadratic regulator of settings.md §2, with its exact values,
+//! The multi-objective linear-quadratic regulator of docs/method.md §2, with its exact values,
 //! Jacobians and eNAC target.
 //!
 //! Model: `s' = A s + B a`, no transition noise, no clipping, no absorbing state; `q` reward
@@ -21,17 +21,17 @@ use crate::{EnvError, Result};
 
 pub use riccati::RiccatiSolution;
 
-/// The paper's `ε` (settings.md §2): `Q_i = diag` with `1 − ε` at `(i, i)` and `ε` elsewhere,
+/// The paper's `ε` (docs/method.md §2): `Q_i = diag` with `1 − ε` at `(i, i)` and `ε` elsewhere,
 /// `R_i = diag` with `ε` at `(i, i)` and `1 − ε` elsewhere.
 pub const PAPER_EPSILON: f64 = 0.1;
-/// The paper's discount factor `γ = 0.9` (settings.md §2).
+/// The paper's discount factor `γ = 0.9` (docs/method.md §2).
 pub const PAPER_GAMMA: f64 = 0.9;
-/// The paper's episode length, 50 steps (settings.md §2).
+/// The paper's episode length, 50 steps (docs/method.md §2).
 pub const PAPER_HORIZON: usize = 50;
-/// The paper's fixed initial state component, `s0 = −10·1` (settings.md §2, paper Fig. 2).
+/// The paper's fixed initial state component, `s0 = −10·1` (docs/method.md §2, paper Fig. 2).
 pub const PAPER_S0: f64 = -10.0;
 
-/// The initial-state distribution `D` of an [`Lqr`] (settings.md §2).
+/// The initial-state distribution `D` of an [`Lqr`] (docs/method.md §2).
 #[derive(Debug, Clone, PartialEq)]
 pub enum InitialState {
     /// Every episode starts at this state (length `n`); `M₀ = s0 s0ᵀ`.
@@ -44,9 +44,9 @@ pub enum InitialState {
     },
 }
 
-/// Which horizon an exact value or Jacobian is computed for (settings.md §2 "Exact values").
+/// Which horizon an exact value or Jacobian is computed for (docs/method.md §2 "Exact values").
 ///
-/// The two differ by `O(γ^T)`: at the paper's settings (2-D, `ω = (0.3, 0.7)`, `T = 50`) `J^T`
+/// The two differ by `O(γ^T)`: at the paper's parameters (2-D, `ω = (0.3, 0.7)`, `T = 50`) `J^T`
 /// and `J^∞` differ by 7.1e-4 and 7.6e-4 relative and `D` by 5.7e-4 (max-entry relative);
 /// the expert is optimal for `J^∞`, so `D^∞ω = 0` exactly but `D^Tω ≠ 0`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,7 +67,7 @@ enum CostCache {
     Dense { q: Vec<f64>, r: Vec<f64> },
 }
 
-/// Multi-objective LQR (settings.md §2): `s' = A s + B a`, features
+/// Multi-objective LQR (docs/method.md §2): `s' = A s + B a`, features
 /// `φ_i(s, a) = −(sᵀQ_i s + aᵀR_i a)`, discount `γ`, episodes of `horizon` steps, initial
 /// states from [`InitialState`].
 ///
@@ -95,7 +95,7 @@ pub struct Lqr {
 /// Explicit `(Q_i, R_i)` lists.
 type Objectives = (Vec<Mat<f64>>, Vec<Mat<f64>>);
 
-/// Builder of an [`Lqr`]; every setting defaults to the paper's (settings.md §2): `A = B = I_n`,
+/// Builder of an [`Lqr`]; every setting defaults to the paper's (docs/method.md §2): `A = B = I_n`,
 /// `ε = 0.1` objectives, `γ = 0.9`, horizon 50, `s0 = −10·1`.
 #[derive(Debug, Clone)]
 pub struct LqrBuilder {
@@ -335,7 +335,7 @@ fn check_psd(what: &str, x: Mat<f64>, dim: usize) -> Result<Mat<f64>> {
     Ok(x)
 }
 
-/// The `ε` objectives of settings.md §2 (see [`LqrBuilder::epsilon`]).
+/// The `ε` objectives of docs/method.md §2 (see [`LqrBuilder::epsilon`]).
 fn paper_objectives(n: usize, m: usize, eps: f64) -> (Vec<Mat<f64>>, Vec<Mat<f64>>) {
     let q = (0..n)
         .map(|i| {
@@ -367,7 +367,7 @@ fn paper_objectives(n: usize, m: usize, eps: f64) -> (Vec<Mat<f64>>, Vec<Mat<f64
 }
 
 impl Lqr {
-    /// The paper's `dim`-dimensional LQR (settings.md §2): `A = B = I_n`, `q = n` objectives
+    /// The paper's `dim`-dimensional LQR (docs/method.md §2): `A = B = I_n`, `q = n` objectives
     /// with `ε = 0.1`, `γ = 0.9`, horizon 50, fixed `s0 = −10` in every component.
     pub fn paper(dim: usize) -> Result<Lqr> {
         Lqr::builder(dim).build()
@@ -438,7 +438,7 @@ impl Lqr {
     }
 
     /// `M₀ = E[s0 s0ᵀ]`: `s0 s0ᵀ` for a fixed start, `(H²/3)·I` for `s0 ~ U[−H, H]ⁿ`
-    /// (settings.md §2).
+    /// (docs/method.md §2).
     pub fn initial_second_moment(&self) -> Mat<f64> {
         let n = self.state_dim();
         match &self.initial_state {

@@ -1,4 +1,4 @@
-//! The discounted Riccati iteration and the paper's expert policy (settings.md §2).
+//! The discounted Riccati iteration and the paper's expert policy (docs/method.md §2).
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
@@ -8,9 +8,9 @@ use super::Lqr;
 use crate::linalg::{all_finite, frobenius, symmetrized};
 use crate::{EnvError, Result};
 
-/// Iteration cap of the Riccati iteration (settings.md §2 Decision).
+/// Iteration cap of the Riccati iteration (docs/method.md §2 Decision).
 pub(crate) const RICCATI_MAX_ITERATIONS: usize = 10_000;
-/// Relative tolerance of the Riccati stopping rule (settings.md §2 Decision).
+/// Relative tolerance of the Riccati stopping rule (docs/method.md §2 Decision).
 pub(crate) const RICCATI_TOLERANCE: f64 = 1e-14;
 /// Tolerance on `Σω = 1` for weights on the simplex.
 pub(crate) const SIMPLEX_TOLERANCE: f64 = 1e-9;
@@ -30,7 +30,7 @@ pub struct RiccatiSolution {
 
 impl Lqr {
     /// Checks that `weights` has one finite entry per objective, all `≥ 0`, summing to 1 within
-    /// 1e-9 (the simplex of settings.md §1).
+    /// 1e-9 (the simplex of docs/method.md §1).
     pub fn check_weights(&self, weights: &[f64]) -> Result<()> {
         let q = self.n_objectives();
         if weights.len() != q {
@@ -65,7 +65,7 @@ impl Lqr {
         (q, r)
     }
 
-    /// The discounted Riccati iteration for `Q = Σ ω_i Q_i`, `R = Σ ω_i R_i` (settings.md §2):
+    /// The discounted Riccati iteration for `Q = Σ ω_i Q_i`, `R = Σ ω_i R_i` (docs/method.md §2):
     /// from `P₀ = Q` (one step of value iteration from `P = 0`, so the iterates increase
     /// monotonically to the stabilizing solution), repeat
     /// `K_k = −γ(R + γBᵀP_kB)⁻¹BᵀP_kA`, `P_{k+1} = Q + K_kᵀRK_k + γ(A + BK_k)ᵀP_k(A + BK_k)`
@@ -129,7 +129,7 @@ impl Lqr {
     }
 
     /// The optimal gain `K` (`m × n`, `a = K s`) for `Q = Σ ω_i Q_i`, `R = Σ ω_i R_i` under
-    /// discount `γ`: the [`riccati`](Self::riccati) iteration (settings.md §2; `P₀ = Q`,
+    /// discount `γ`: the [`riccati`](Self::riccati) iteration (docs/method.md §2; `P₀ = Q`,
     /// stopping rule of the §2 Decision, error after 10 000 iterations or when `R + γBᵀPB` is
     /// not positive definite). `weights` must lie on the simplex (finite, `≥ 0`, summing to 1
     /// within 1e-9); requires `γ < 1`.
@@ -137,7 +137,7 @@ impl Lqr {
         Ok(self.riccati(weights)?.gain)
     }
 
-    /// The paper's expert (settings.md §2): `a ~ N(K s, std²·I)` with `K` the
+    /// The paper's expert (docs/method.md §2): `a ~ N(K s, std²·I)` with `K` the
     /// [`optimal_gain`](Self::optimal_gain) for `weights`.
     ///
     /// The mean model is `MeanModel::Diagonal` (θ = diag K, `d = n`) when the problem

@@ -1,4 +1,4 @@
-//! Tests of the LQR closed forms: settings.md §9 reference numbers, independent derivative
+//! Tests of the LQR closed forms: docs/method.md §9 reference numbers, independent derivative
 //! routes, finite differences, Monte-Carlo, eNAC target and error paths.
 
 use faer::Mat;
@@ -129,7 +129,7 @@ fn random_cov(rng: &mut ChaCha8Rng, m: usize) -> Mat<f64> {
 }
 
 /// Route (2) of the brief: differentiate the finite-horizon backward recursion
-/// (settings.md §2) direction by direction.
+/// (docs/method.md §2) direction by direction.
 fn jacobian_by_recursion(lqr: &Lqr, policy: &GaussianPolicy, horizon: usize) -> Mat<f64> {
     let v = lqr.view(policy).unwrap();
     let f = lqr.closed_loop(&v.k);
@@ -243,11 +243,11 @@ fn norm(v: &[f64]) -> f64 {
 }
 
 // ---------------------------------------------------------------------------------------------
-// settings.md §9 reference numbers
+// docs/method.md §9 reference numbers
 // ---------------------------------------------------------------------------------------------
 
 #[test]
-fn reference_gains_match_settings_section_9() {
+fn reference_gains_match_method_section_9() {
     let cases: [(&[f64], &[f64]); 3] = [
         (&[0.3, 0.7], &[-0.469941, -0.704217]),
         (&[0.5, 0.5], &[-0.588403, -0.588403]),
@@ -283,7 +283,7 @@ fn reference_gains_match_settings_section_9() {
 
 #[test]
 fn decoupled_gain_matches_the_scalar_riccati_recursion() {
-    // settings.md §2: Q_j = ε + (1−2ε)ω_j, R_j = (1−ε) − (1−2ε)ω_j, k = −γP/(R_j + γP),
+    // docs/method.md §2: Q_j = ε + (1−2ε)ω_j, R_j = (1−ε) − (1−2ε)ω_j, k = −γP/(R_j + γP),
     // P = Q_j + γ(1+k)²P + k²R_j, iterated to a fixed point per dimension.
     let mut rng = stream(41, 0);
     let (eps, g) = (PAPER_EPSILON, PAPER_GAMMA);
@@ -309,7 +309,7 @@ fn decoupled_gain_matches_the_scalar_riccati_recursion() {
 }
 
 #[test]
-fn reference_jacobians_match_settings_section_9() {
+fn reference_jacobians_match_method_section_9() {
     let cases: [(&[f64], &[&[f64]]); 2] = [
         (&[0.3, 0.7], &[&[-158.0775, 67.7475], &[112.6202, -48.2658]]),
         (
@@ -340,7 +340,7 @@ fn reference_jacobians_match_settings_section_9() {
 
 #[test]
 fn optimal_experts_have_zero_scalarized_gradient_up_to_20_dimensions() {
-    // Table 1's 5-D weights (settings.md §7.3) and random weights at 10 and 20 dimensions:
+    // Table 1's 5-D weights (docs/method.md §7.3) and random weights at 10 and 20 dimensions:
     // D^∞ ω_E = 0 to 1e-9 relative (measured ≈ 1e-14), and the finite-horizon routes agree.
     let mut rng = stream(50, 0);
     let table1 = vec![0.0188, 0.2683, 0.0816, 0.5197, 0.1116];
@@ -409,7 +409,7 @@ fn lyapunov_route_matches_the_per_dimension_closed_form() {
 #[test]
 fn finite_values_backward_and_forward_agree() {
     // J_r^T = −Σ_{t<T} γ^t [tr((Q_r + KᵀR_rK) M_t) + tr(R_r Σ)] (forward, from M_t) against the
-    // backward recursion of settings.md §2; and J^T → J^∞ as T grows.
+    // backward recursion of docs/method.md §2; and J^T → J^∞ as T grows.
     let mut rng = stream(43, 0);
     for (n, m) in [(1, 1), (2, 3), (3, 2)] {
         let lqr = random_lqr(&mut rng, n, m, 2, 30);
@@ -440,7 +440,7 @@ fn finite_values_backward_and_forward_agree() {
 
 #[test]
 fn finite_and_infinite_horizon_differ_by_the_documented_amount() {
-    // settings.md §2: at the paper's settings J^T and J^∞ differ by 7–9e-4 relative (D by
+    // docs/method.md §2: at the paper's parameters J^T and J^∞ differ by 7–9e-4 relative (D by
     // about 6e-4), and D^T ω_E ≠ 0 while D^∞ ω_E = 0. Measured for ω = (0.3, 0.7): J 7.10e-4
     // and 7.63e-4, D 5.74e-4 (max-entry relative).
     let lqr = Lqr::paper(2).unwrap();

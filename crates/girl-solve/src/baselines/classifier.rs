@@ -1,4 +1,4 @@
-//! The large-margin multi-class classifier (behavioural cloning; settings §8 "Baselines").
+//! The large-margin multi-class classifier (behavioural cloning; docs/method.md §8 "Baselines").
 //!
 //! For samples `(s_i, a_i)` and score features `F_i(a) ∈ R^p` (either action blocks of a state
 //! basis, `F_i(a) = e_a ⊗ ψ̃(s_i)`, or arbitrary dense per-action features such as SCIRL's
@@ -20,9 +20,9 @@ use super::{check_nonneg, check_samples, state_features};
 use crate::lspi::Transitions;
 use crate::{Result, SolveError};
 
-/// Default regularization `λ = 1e-3` (settings §8).
+/// Default regularization `λ = 1e-3` (docs/method.md §8).
 pub const DEFAULT_CLASSIFIER_LAMBDA: f64 = 1e-3;
-/// Default number of sub-gradient iterations, 1000 (settings §8).
+/// Default number of sub-gradient iterations, 1000 (docs/method.md §8).
 pub const DEFAULT_CLASSIFIER_ITERATIONS: usize = 1000;
 
 /// Settings of the large-margin classifier (module documentation).
@@ -107,7 +107,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 impl LargeMarginClassifier {
-    /// Settings §8: `λ = 1e-3`, 1000 iterations, margin 1.
+    /// docs/method.md §8: `λ = 1e-3`, 1000 iterations, margin 1.
     pub fn new() -> Self {
         Self {
             lambda: DEFAULT_CLASSIFIER_LAMBDA,

@@ -1,5 +1,5 @@
 //! CSI, cascaded supervised IRL (Klein, Piot, Geist & Pietquin, ECML 2013), as configured in
-//! settings §8 "Baselines".
+//! docs/method.md §8 "Baselines".
 //!
 //! 1. The large-margin classifier on the state-action features `ψ(s, a)` (action blocks of a
 //!    state basis) gives a score function `q_c(s, a) = θ_cᵀψ(s, a)`, read as the expert's
@@ -23,10 +23,10 @@ use super::{
 use crate::lspi::Transitions;
 use crate::{ClassifierFit, Result, SolveError};
 
-/// Default regression ridge `1e-5` (settings §8).
+/// Default regression ridge `1e-5` (docs/method.md §8).
 pub const DEFAULT_CSI_RIDGE: f64 = 1e-5;
 
-/// CSI settings (module documentation): `γ = 0.9`, ridge `1e-5`, heuristic offset 1, the default
+/// CSI parameters (module documentation): `γ = 0.9`, ridge `1e-5`, heuristic offset 1, the default
 /// classifier.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Csi {
@@ -50,7 +50,7 @@ pub struct CsiFit {
 }
 
 impl Csi {
-    /// Settings §8 defaults with discount `gamma ∈ (0, 1)`.
+    /// docs/method.md §8 defaults with discount `gamma ∈ (0, 1)`.
     pub fn new(gamma: f64) -> Self {
         Self {
             gamma,

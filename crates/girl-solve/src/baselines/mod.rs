@@ -1,5 +1,5 @@
 //! The IRL baselines of the paper's mountain-car comparison (section "Mountain Car", Fig. 4;
-//! settings §8 "Baselines"), each returning a reward (or, for the classifier, a policy) that
+//! docs/method.md §8 "Baselines"), each returning a reward (or, for the classifier, a policy) that
 //! LSPI ([`crate::Lspi`]) then solves:
 //!
 //! - [`LargeMarginClassifier`]: multi-class large-margin classification of the expert's actions
@@ -13,8 +13,8 @@
 //!   sub-gradient ascent on the dual with importance weights over trajectories of a sampling
 //!   policy, reward `θᵀφ`.
 //!
-//! The paper gives none of their settings; every value below is a named parameter whose
-//! default is the choice of settings §8 (and none of them draws random numbers: data come in).
+//! The paper gives none of their parameters; every value below is a named parameter whose
+//! default is the choice of docs/method.md §8 (and none of them draws random numbers: data come in).
 //! Shared state-action features are action blocks of a state basis,
 //! `ψ(s, a) = e_a ⊗ ψ̃(s)` (mountain car: the 49 RBFs and a constant per action, 150).
 

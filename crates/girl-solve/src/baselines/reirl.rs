@@ -1,4 +1,4 @@
-//! Relative-entropy IRL (Boularias, Kober & Peters, AISTATS 2011), as configured in settings §8
+//! Relative-entropy IRL (Boularias, Kober & Peters, AISTATS 2011), as configured in docs/method.md §8
 //! "Baselines".
 //!
 //! With the expert's mean discounted feature counts `μ̂_E = (1/N) Σ_i Σ_t γᵗ φ(s_t)` and the
@@ -11,9 +11,9 @@
 //! θ_k    = θ_{k−1} + (α/√k) g(θ_{k−1}),   k = 1..K
 //! ```
 //!
-//! with `α = 0.1`, `K = 500`, `ε = 0` (settings §8). The weights are computed around
+//! with `α = 0.1`, `K = 500`, `ε = 0` (docs/method.md §8). The weights are computed around
 //! `max_j θᵀf(τ_j)`, so large scores do not overflow. The reward is `r̂(s) = θ_Kᵀφ(s)`.
-//! (The importance weights are `∝ exp(θᵀf(τ))` as settings §8 states; the sampling policy's
+//! (The importance weights are `∝ exp(θᵀf(τ))` as docs/method.md §8 states; the sampling policy's
 //! own trajectory probabilities, uniform per step, are not divided out.)
 
 use girl_mdp::Dataset;
@@ -21,12 +21,12 @@ use girl_mdp::Dataset;
 use super::check_nonneg;
 use crate::{Result, SolveError};
 
-/// Default step scale `α = 0.1` (steps `α/√k`; settings §8).
+/// Default step scale `α = 0.1` (steps `α/√k`; docs/method.md §8).
 pub const DEFAULT_REIRL_STEP: f64 = 0.1;
-/// Default number of sub-gradient iterations, 500 (settings §8).
+/// Default number of sub-gradient iterations, 500 (docs/method.md §8).
 pub const DEFAULT_REIRL_ITERATIONS: usize = 500;
 
-/// Relative-entropy IRL settings (module documentation).
+/// Relative-entropy IRL parameters (module documentation).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RelativeEntropyIrl {
     step: f64,
@@ -76,7 +76,7 @@ pub fn discounted_feature_counts(data: &Dataset, gamma: f64) -> Result<Vec<f64>>
 }
 
 impl RelativeEntropyIrl {
-    /// Settings §8: `α = 0.1`, 500 iterations, `ε = 0`.
+    /// docs/method.md §8: `α = 0.1`, 500 iterations, `ε = 0`.
     pub fn new() -> Self {
         Self {
             step: DEFAULT_REIRL_STEP,

@@ -1,12 +1,12 @@
 //! SCIRL, structured classification-based IRL (Klein, Geist, Piot & Pietquin, NIPS 2012), as
-//! configured in settings §8 "Baselines".
+//! configured in docs/method.md §8 "Baselines".
 //!
 //! 1. **LSTD-μ**: the expert's discounted feature expectation
 //!    `μ(s, a) = E[Σ_t γᵗ φ(s_t) | s_0 = s, a_0 = a, π_E]` is approximated as `μ(s, a) ≈ Ξᵀψ(s, a)`
 //!    on the state-action features `ψ` (action blocks, `A·k`), with `Ξ ∈ R^{A·k × q}` solving
 //!    `(Σ_i ψ_i (ψ_i − γψ′_i)ᵀ + ρI) Ξ = Σ_i ψ_i y_iᵀ` over the expert's transitions:
 //!    on-policy, `ψ′_i = ψ(s′_i, a_{i+1})` and `y_i = φ(s_i)`; at a terminal transition the goal
-//!    is absorbing (as in LSPI, settings §8 Decision): `ψ′_i = 0`, `y_i = φ(s_i) + γφ(s′_i)/(1 − γ)`.
+//!    is absorbing (as in LSPI, docs/method.md §8 Decision): `ψ′_i = 0`, `y_i = φ(s_i) + γφ(s′_i)/(1 − γ)`.
 //!    Transitions whose next action is unknown (the end of a truncated or budget-cut episode)
 //!    are left out of this regression. `ρ = 1e-5`.
 //! 2. **Heuristic** for actions the expert did not take: `μ(s_i, b) = γ μ(s_i, a_i)` for
@@ -23,10 +23,10 @@ use super::{
 use crate::lspi::Transitions;
 use crate::{ClassifierFit, Result, SolveError};
 
-/// Default LSTD-μ ridge `1e-5` (settings §8).
+/// Default LSTD-μ ridge `1e-5` (docs/method.md §8).
 pub const DEFAULT_SCIRL_RIDGE: f64 = 1e-5;
 
-/// SCIRL settings (module documentation): `γ = 0.9`, ridge `1e-5`, the default classifier.
+/// SCIRL parameters (module documentation): `γ = 0.9`, ridge `1e-5`, the default classifier.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scirl {
     gamma: f64,
@@ -48,7 +48,7 @@ pub struct ScirlFit {
 }
 
 impl Scirl {
-    /// Settings §8 defaults with discount `gamma ∈ (0, 1)`.
+    /// docs/method.md §8 defaults with discount `gamma ∈ (0, 1)`.
     pub fn new(gamma: f64) -> Self {
         Self {
             gamma,

@@ -1,5 +1,5 @@
 //! Independent truths for the solver tests: the per-dimension closed form of the paper's
-//! multi-objective LQR (settings §2, "With A = B = I the problem decouples per dimension"),
+//! multi-objective LQR (docs/method.md §2, "With A = B = I the problem decouples per dimension"),
 //! infinite and finite horizon, and small helpers.
 #![allow(dead_code)]
 
@@ -11,7 +11,7 @@ pub const GAMMA: f64 = 0.9;
 pub const EPS: f64 = 0.1;
 pub const S0: f64 = -10.0;
 
-/// Diagonal entry j of Q_r and R_r (settings §2).
+/// Diagonal entry j of Q_r and R_r (docs/method.md §2).
 fn qr_entries(r: usize, j: usize) -> (f64, f64) {
     if r == j {
         (1.0 - EPS, EPS)
@@ -48,7 +48,7 @@ pub fn exact_jacobian_inf(k: &[f64]) -> Mat<f64> {
     })
 }
 
-/// Exact finite-horizon (T steps) Jacobian by the recursion of settings §2, per dimension:
+/// Exact finite-horizon (T steps) Jacobian by the recursion of docs/method.md §2, per dimension:
 /// P⁽ʰ⁾ = a + k²b + γ(1+k)²P⁽ʰ⁻¹⁾, c⁽ʰ⁾ = b + γP⁽ʰ⁻¹⁾ + γc⁽ʰ⁻¹⁾, J = −Σ_j[s0²P⁽ᵀ⁾ + c⁽ᵀ⁾].
 pub fn exact_jacobian_finite(k: &[f64], horizon: usize) -> Mat<f64> {
     let n = k.len();
@@ -68,7 +68,7 @@ pub fn exact_jacobian_finite(k: &[f64], horizon: usize) -> Mat<f64> {
     })
 }
 
-/// Dirichlet(1) draw (normalized −log U), settings §7.2.
+/// Dirichlet(1) draw (normalized −log U), docs/method.md §7.2.
 pub fn random_simplex(rng: &mut ChaCha8Rng, q: usize) -> Vec<f64> {
     let e: Vec<f64> = (0..q).map(|_| -(1.0 - rng.random::<f64>()).ln()).collect();
     let s: f64 = e.iter().sum();

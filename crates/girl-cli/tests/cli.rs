@@ -57,7 +57,7 @@ const GOOD_ROWS: &str =
 
 #[test]
 fn lqr_exact_matches_the_reference_jacobian_and_accepts_negative_numbers() {
-    // settings.md §9: ω = (0.3, 0.7) → k = (−0.469941, −0.704217) and its infinite-horizon D.
+    // docs/method.md §9: ω = (0.3, 0.7) → k = (−0.469941, −0.704217) and its infinite-horizon D.
     let expert = stdout_json(&girl(&[
         "lqr",
         "expert",
@@ -160,7 +160,7 @@ fn simulate_then_fit_recovers_the_weights() {
         assert!(rec["version"].is_string());
     }
     // Paper-faithful GIRL (re-estimating the gradient per evaluation) agrees with fast GIRL on a
-    // linear reward when it converged before its cap (settings.md §5: 1e-6 in L∞).
+    // linear reward when it converged before its cap (docs/method.md §5: 1e-6 in L∞).
     let fit = |mode: &str| {
         stdout_json(&girl(&[
             "fit",
@@ -599,7 +599,7 @@ fn gibbs_policies_fit_and_reject_non_integral_actions() {
     );
 }
 
-/// The classic dynamics written out independently (Sutton & Barto; settings.md §8 order).
+/// The classic dynamics written out independently (Sutton & Barto; docs/method.md §8 order).
 fn classic_step(p: f64, v: f64, a: usize) -> (f64, f64) {
     let mut v = (v + (a as f64 - 1.0) * 0.001 + (3.0 * p).cos() * (-0.0025)).clamp(-0.07, 0.07);
     let p = (p + v).clamp(-1.2, 0.6);

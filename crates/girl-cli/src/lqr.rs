@@ -1,0 +1,167 @@
+//! `girl lqr exact` and `girl lqr expert`: closed-form quantities of the multi-objective LQR.
+
+use clap::{Args, Subcommand};
+use girl_envs::{Horizon, InitialState, Lqr};
+use girl_policy::{GaussianPolicy, MeanModel};
+use serde_json::json;
+
+use crate::common::{CliResult, check_gamma, check_simplex, format_row, matrix_rows};
+
+#[derive(Args, Debug)]
+pub(crate) struct LqrSettings {
+    /// State (= action = objective) dimension.
+    #[arg(long)]
+    pub(crate) dim: usize,
+    /// Discount factor γ.
+    #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
+    pub(crate) gamma: f64,
+    /// Every component of the initial state is fixed at this value.
+    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
+    pub(crate) s0: f64,
+    /// Standard deviation of the Gaussian policy (covariance std² I).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub(crate) std: f64,
+}
+
+#[derive(Subcommand, Debug)]
+pub(crate) enum LqrCommand {
+    /// Exact values J_1..J_q and Jacobian dJ/dθ of a diagonal Gaussian policy.
+    Exact(LqrExactArgs),
+    /// The expert's gains: the discounted-Riccati optimal diagonal gain for --weights.
+    Expert(LqrExpertArgs),
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct LqrExactArgs {
+    #[command(flatten)]
+    pub(crate) lqr: LqrSettings,
+    /// Diagonal gains k_1..k_n (a_j = k_j s_j), comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub(crate) gains: Vec<f64>,
+    /// Horizon: a number of steps or `inf`.
+    #[arg(long, default_value = "50")]
+    pub(crate) horizon: String,
+    /// Print JSON on stdout.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct LqrExpertArgs {
+    /// State (= action = objective) dimension.
+    #[arg(long)]
+    pub(crate) dim: usize,
+    /// Weights on the simplex, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub(crate) weights: Vec<f64>,
+    /// Discount factor γ.
+    #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
+    pub(crate) gamma: f64,
+    /// Print JSON on stdout.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+pub(crate) fn build_lqr(s: &LqrSettings, horizon: usize, initial: InitialState) -> CliResult<Lqr> {
+    check_gamma(s.gamma)?;
+    if s.dim == 0 {
+        return Err("--dim must be at least 1".into());
+    }
+    Lqr::builder(s.dim)
+        .gamma(s.gamma)
+        .horizon(horizon)
+        .initial_state(initial)
+        .build()
+        .map_err(|e| e.to_string())
+}
+
+pub(crate) fn parse_horizon(text: &str) -> CliResult<Horizon> {
+    match text {
+        "inf" | "infinite" => Ok(Horizon::Infinite),
+        t => t
+            .parse::<usize>()
+            .ok()
+            .filter(|&h| h > 0)
+            .map(Horizon::Finite)
+            .ok_or_else(|| {
+                format!("--horizon must be a positive number of steps or 'inf', got '{t}'")
+            }),
+    }
+}
+
+pub(crate) fn lqr_exact(a: &LqrExactArgs) -> CliResult<()> {
+    let horizon = parse_horizon(&a.horizon)?;
+    if a.gains.len() != a.lqr.dim {
+        return Err(format!(
+            "--gains has {} entries but --dim is {}",
+            a.gains.len(),
+            a.lqr.dim
+        ));
+    }
+    let steps = match horizon {
+        Horizon::Finite(t) => t,
+        Horizon::Infinite => 50,
+    };
+    let lqr = build_lqr(
+        &a.lqr,
+        steps,
+        InitialState::Fixed(vec![a.lqr.s0; a.lqr.dim]),
+    )?;
+    let policy = GaussianPolicy::isotropic(
+        MeanModel::Diagonal { dim: a.lqr.dim },
+        a.gains.clone(),
+        a.lqr.std,
+    )
+    .map_err(|e| e.to_string())?;
+    let values = lqr
+        .exact_values(&policy, horizon)
+        .map_err(|e| e.to_string())?;
+    let jac = lqr
+        .exact_jacobian(&policy, horizon)
+        .map_err(|e| e.to_string())?;
+    if a.json {
+        println!(
+            "{}",
+            json!({"values": values, "jacobian": matrix_rows(&jac)})
+        );
+    } else {
+        println!("values J_1..J_q:\n{}", format_row(&values));
+        println!("jacobian (rows = parameters k_j, columns = objectives):");
+        for row in matrix_rows(&jac) {
+            println!("{}", format_row(&row));
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
+    check_simplex(&a.weights, a.dim)?;
+    let settings = LqrSettings {
+        dim: a.dim,
+        gamma: a.gamma,
+        s0: -10.0,
+        std: 1.0,
+    };
+    if a.gamma >= 1.0 {
+        return Err("--gamma must be below 1 for the (infinite-horizon) Riccati expert".into());
+    }
+    let lqr = build_lqr(&settings, 50, InitialState::Fixed(vec![-10.0; a.dim]))?;
+    let k = lqr.optimal_gain(&a.weights).map_err(|e| e.to_string())?;
+    let gains: Vec<f64> = (0..a.dim).map(|j| k[(j, j)]).collect();
+    if a.json {
+        println!("{}", json!({ "gains": gains }));
+    } else {
+        println!("gains k_1..k_n:\n{}", format_row(&gains));
+    }
+    Ok(())
+}
