@@ -3,8 +3,8 @@
 //! 1. **Layers.** The normal `girl-*` dependencies of every crate follow the layer order
 //!    `mdp ← policy ← gradient ← solve`; `envs` uses `mdp` and `policy`; `experiments` uses the
 //!    libraries; `cli` and `py` sit on top; `xtask` drives `experiments`. Dev-dependencies may
-//!    add `girl-envs` (the exact LQR truths) to a library's tests, never a crate above the
-//!    libraries.
+//!    add `girl-envs` (the exact LQR truths) to the tests of `girl-gradient` and `girl-solve`,
+//!    never a crate above the libraries.
 //! 2. **No I/O in the libraries.** The library crates (`girl-mdp`, `girl-policy`,
 //!    `girl-gradient`, `girl-solve`, `girl-envs`) never print and never touch the file system in
 //!    `src/` outside `#[cfg(test)]` code: no `println!`/`eprintln!`/`print!`/`eprint!`/`dbg!`, no
@@ -56,7 +56,7 @@ fn allowed_normal(name: &str) -> Option<&'static [&'static str]> {
 /// for the libraries below it (never a crate above the libraries).
 fn allowed_dev_extra(name: &str) -> &'static [&'static str] {
     match name {
-        "girl-policy" | "girl-gradient" | "girl-solve" => &["girl-envs"],
+        "girl-gradient" | "girl-solve" => &["girl-envs"],
         _ => &[],
     }
 }
