@@ -75,6 +75,42 @@ pub enum GradientError {
          are not"
     )]
     Overflow,
+    /// Per-episode gradient samples with a zero dimension (or `N·d·q` overflowing).
+    #[error("gradient samples need N, d and q all positive, got N = {n}, d = {d}, q = {q}")]
+    EmptySamples {
+        /// Episodes.
+        n: usize,
+        /// Policy parameters.
+        d: usize,
+        /// Reward features.
+        q: usize,
+    },
+    /// A per-episode gradient sample is NaN or infinite.
+    #[error(
+        "non-finite gradient sample at episode {episode}, parameter {parameter}, feature \
+         {feature} ({value})"
+    )]
+    NonFiniteSample {
+        /// 0-based episode.
+        episode: usize,
+        /// 0-based policy parameter.
+        parameter: usize,
+        /// 0-based reward feature.
+        feature: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// A covariance of `vec(D)` needs at least two episodes.
+    #[error("the {estimator} covariance of vec(D) needs at least 2 episodes, got {n_samples}")]
+    TooFewSamples {
+        /// The covariance estimator asked for.
+        estimator: crate::CovarianceEstimator,
+        /// Episodes available.
+        n_samples: usize,
+    },
+    /// A covariance matrix given to `JacobianCovariance::from_matrix` is not a covariance.
+    #[error("invalid covariance of vec(D): {0}")]
+    InvalidCovariance(String),
     /// A dense linear-algebra routine (the eNAC SVD) did not converge.
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),

@@ -20,7 +20,9 @@
 //!   covariances ([`GradientEstimate`]);
 //! - [`Workspace`]: the same with reusable accumulators, for repeated calls on one dataset
 //!   (GIRL's hundreds of evaluations) without reallocating; [`Workspace::jacobian_into`] writes
-//!   into a caller's matrix.
+//!   into a caller's matrix;
+//! - [`GradientSamples`]: per-episode contributions `c_i` (`D̂ = mean c_i`) and the full
+//!   `dq × dq` covariance of `vec(D̂)` ([`JacobianCovariance`], docs/method.md §11.1).
 //!
 //! Implementation: R, RB and eNAC accumulate per-episode outer products; G and GB buffer the
 //! per-step vectors of a chunk of steps (episodes) and accumulate them with faer matrix
@@ -34,6 +36,7 @@
 //! benches, through `girl-envs`), never draws random numbers, never prints or writes files, and
 //! knows nothing about reward recovery (that is `girl-solve`).
 
+mod covariance;
 mod enac;
 mod error;
 mod estimator;
@@ -44,6 +47,9 @@ use faer::Mat;
 use girl_mdp::Dataset;
 use girl_policy::DifferentiablePolicy;
 
+pub use covariance::{
+    CovarianceEstimator, GradientSamples, JacobianCovariance, ParseCovarianceError,
+};
 pub use enac::ENAC_RELATIVE_TOLERANCE;
 pub use error::{GradientError, Quantity};
 pub use estimator::{Estimator, ParseEstimatorError};
