@@ -12,6 +12,8 @@
 //!   simplex-method LP for `x ∈ {1, ∞}`);
 //! - [`GeneralGirl`], GIRL with a general reward [`ParametricReward`] (paper-faithful
 //!   Nelder–Mead mode of docs/method.md §5, one `girl-gradient` estimator pass per evaluation);
+//! - [`SigmaGirl`], Σ-GIRL (docs/method.md §11): the covariance-weighted residual with its
+//!   asymptotic χ² test ([`chi2`]);
 //! - the Theorem 2 error bound, docs/method.md §6 ([`inradius`], [`theorem2_bound`], [`error_bound`],
 //!   [`data_driven_epsilon`]).
 //!
@@ -24,6 +26,7 @@
 
 pub mod baselines;
 mod bound;
+pub mod chi2;
 mod error;
 mod general;
 mod girl;
@@ -33,6 +36,7 @@ mod lspi;
 mod pgirl;
 mod preprocess;
 mod qp;
+mod sigma;
 pub mod simplex;
 mod sparsest;
 
@@ -63,6 +67,10 @@ pub use pgirl::{
 pub use preprocess::{
     DropReason, DroppedFeature, FeatureSelection, PreprocessOptions, preprocess_dataset,
     preprocess_jacobian,
+};
+pub use sigma::{
+    ChiSquareTest, SigmaGirl, SigmaGirlResult, SigmaObjective, SigmaStart, SigmaTermination,
+    StartOrigin,
 };
 pub use sparsest::{SPARSEST_SEED, SearchMode, SparsestOptions};
 
