@@ -13,7 +13,8 @@
 //! - [`GeneralGirl`], GIRL with a general reward [`ParametricReward`] (paper-faithful
 //!   Nelder–Mead mode of docs/method.md §5, one `girl-gradient` estimator pass per evaluation);
 //! - [`SigmaGirl`], Σ-GIRL (docs/method.md §11): the covariance-weighted residual with its
-//!   asymptotic χ² test ([`chi2`]);
+//!   asymptotic χ² test ([`chi2`]); [`IntentionClustering`], EM clustering of agents by
+//!   intention on their Σ-GIRL losses;
 //! - the Theorem 2 error bound, docs/method.md §6 ([`inradius`], [`theorem2_bound`], [`error_bound`],
 //!   [`data_driven_epsilon`]).
 //!
@@ -27,6 +28,7 @@
 pub mod baselines;
 mod bound;
 pub mod chi2;
+mod cluster;
 mod error;
 mod general;
 mod girl;
@@ -47,6 +49,10 @@ pub use baselines::{
 pub use bound::{
     AFFINE_RANK_TOL, DEFAULT_CONFIDENCE_DELTA, ErrorBound, Inradius, data_driven_epsilon,
     error_bound, inradius, theorem2_bound,
+};
+pub use cluster::{
+    ClusterCount, ClusterTermination, ClusteringResult, IntentionAgent, IntentionClustering,
+    RestartReport, select_clusters,
 };
 pub use error::SolveError;
 pub use general::{
