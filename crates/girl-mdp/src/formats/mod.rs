@@ -1,8 +1,11 @@
-//! File formats for demonstrations (`docs/formats.md`): CSV and NumPy `.npz`, parsed from any
+//! File formats for demonstrations (`docs/formats.md`): CSV and NumPy `.npz`, and per-episode
+//! gradient samples (NumPy `.npy` / `.npz`), parsed from any
 //! reader and written to any writer. This module never opens files itself: the caller names the source, and every
 //! error carries that name with the line and column where the problem is.
 
+mod npy;
 mod npz;
+pub use npy::{GRADIENTS_ARRAY, GradientArray, read_gradients_npy, read_gradients_npz};
 pub use npz::{NpyArray, parse_npy, read_demonstrations_npz};
 
 use std::collections::HashSet;

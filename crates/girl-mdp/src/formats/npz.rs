@@ -148,21 +148,34 @@ pub fn parse_npy(bytes: &[u8], source: &str, array: &str) -> Result<NpyArray, Fo
         };
         data.push(v);
     }
-    if fortran && shape.len() == 2 {
-        let (r, c) = (shape[0], shape[1]);
-        let mut cdata = vec![0.0; count];
-        for i in 0..r {
-            for j in 0..c {
-                cdata[i * c + j] = data[j * r + i];
-            }
-        }
-        data = cdata;
-    } else if fortran && shape.len() > 2 {
-        return Err(bad(
-            "Fortran-order arrays of more than 2 dimensions are not supported",
-        ));
+    if fortran && shape.len() >= 2 {
+        data = fortran_to_c(&data, &shape);
     }
     Ok(NpyArray { shape, data })
+}
+
+/// Reorders Fortran-order (column-major) values of an array of any rank into C order: the
+/// value at multi-index `(i_0, …, i_{k−1})` sits at `Σ_j i_j·Π_{l<j} shape_l` in Fortran order.
+fn fortran_to_c(data: &[f64], shape: &[usize]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(data.len());
+    let mut index = vec![0usize; shape.len()];
+    let mut strides = vec![1usize; shape.len()];
+    for j in 1..shape.len() {
+        strides[j] = strides[j - 1] * shape[j - 1];
+    }
+    for _ in 0..data.len() {
+        let offset: usize = index.iter().zip(&strides).map(|(i, s)| i * s).sum();
+        out.push(data[offset]);
+        // Advance the C-order multi-index (last axis fastest).
+        for j in (0..shape.len()).rev() {
+            index[j] += 1;
+            if index[j] < shape[j] {
+                break;
+            }
+            index[j] = 0;
+        }
+    }
+    out
 }
 
 /// Reads demonstrations from a `.npz` archive with arrays `obs` (`total_steps × n`), `acts`
