@@ -25,8 +25,10 @@
 //!   `dq × dq` covariance of `vec(D̂)` ([`JacobianCovariance`], docs/method.md §11.1).
 //!
 //! Implementation: R, RB and eNAC accumulate per-episode outer products; G and GB buffer the
-//! per-step vectors of a chunk of steps (episodes) and accumulate them with faer matrix
-//! products. Scores and rewards are not tested one by one in the hot loop: non-finite values
+//! per-step vectors of a block of steps (episodes) and accumulate them with faer matrix
+//! products. Episodes are split into chunks of [`EPISODES_PER_CHUNK`] whose partial sums are
+//! added in chunk order; above [`PARALLEL_MIN_WORK`] the chunks run on rayon, in the caller's
+//! pool (no pool is ever built here), so results never depend on the number of threads. Scores and rewards are not tested one by one in the hot loop: non-finite values
 //! propagate into the result, which is checked, and only then is the dataset rescanned to name
 //! the first non-finite score or reward ([`GradientError::NonFinite`]).
 //!
@@ -54,7 +56,7 @@ pub use enac::ENAC_RELATIVE_TOLERANCE;
 pub use error::{GradientError, Quantity};
 pub use estimator::{Estimator, ParseEstimatorError};
 pub use rewards::{DatasetFeatures, StepRewards};
-pub use workspace::Workspace;
+pub use workspace::{EPISODES_PER_CHUNK, PARALLEL_MIN_WORK, Workspace};
 
 /// Result alias for this crate.
 pub type Result<T, E = GradientError> = std::result::Result<T, E>;
@@ -116,8 +118,12 @@ where
     Workspace::new().jacobian(estimator, data, policy, gamma, &DatasetFeatures::of(data))
 }
 
-/// [`jacobian`] plus standard errors and per-column covariances ([`GradientEstimate`]), from a
-/// second pass over stored per-episode quantities (GB recomputes the running scores).
+/// [`jacobian`] plus standard errors and per-column covariances ([`GradientEstimate`]), in one
+/// traversal of the data (`docs/method.md` §3.7): the per-episode contributions are formed
+/// during it (R, G) or, once the baselines are known, from the per-episode quantities it kept
+/// (RB: `S⁽ⁱ⁾` and `R_i`; GB: the running scores `S_t`), without calling the policy again.
+/// Above [`PARALLEL_MIN_WORK`] the chunks of [`EPISODES_PER_CHUNK`] episodes run on rayon;
+/// results are bit-identical for any number of threads.
 pub fn estimate<P>(
     estimator: Estimator,
     data: &Dataset,

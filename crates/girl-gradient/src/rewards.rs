@@ -9,8 +9,9 @@ use crate::{GradientError, Result};
 /// reward itself, `q = 1`, or its derivatives in ω). The estimators are linear in the reward,
 /// so the Jacobian column `r` is the policy gradient for the reward `out[r]`.
 ///
-/// Implementations are called once per step and must not allocate.
-pub trait StepRewards {
+/// Implementations are called once per step and must not allocate. `Sync`, because the
+/// estimators process chunks of episodes on several threads at once.
+pub trait StepRewards: Sync {
     /// Number of rewards per step `q`.
     fn dim(&self) -> usize;
 

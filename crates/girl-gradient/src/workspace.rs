@@ -1,61 +1,102 @@
 //! The estimator kernels and their reusable accumulators.
 //!
+//! Chunks: every estimator splits the episodes into chunks of [`EPISODES_PER_CHUNK`] consecutive
+//! episodes (a constant, never the thread count). Each chunk writes its own partial sums and its
+//! own per-episode outputs; the partial sums are then added in chunk order. Above
+//! [`PARALLEL_MIN_WORK`] the chunks run on rayon (inside the caller's pool, so experiments that
+//! already parallelize over cells do not oversubscribe); below it they run in order on the
+//! calling thread. Either way every floating-point operation is the same, so results are
+//! bit-identical for any thread count (a test checks 1, 2 and 4 threads).
+//!
 //! Finiteness: the hot loops do not test every score and reward. Non-finite values are absorbing
 //! under the sums and products of every estimator (`NaN` stays `NaN`, `±∞·x` is `±∞` or `NaN`),
 //! so a non-finite score or reward anywhere makes the accumulated result non-finite; only then
 //! is the dataset rescanned, step by step, to name the first offending episode and step.
 
+use std::ops::Range;
+
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 use girl_mdp::{Dataset, Episode};
 use girl_policy::DifferentiablePolicy;
+use rayon::prelude::*;
 
 use crate::enac::{ENAC_RELATIVE_TOLERANCE, EnacSolver};
 use crate::{Estimator, GradientError, GradientEstimate, Quantity, Result, StepRewards};
+
+/// Episodes per chunk of the chunked reduction. A constant, so that the summation order, hence
+/// every bit of the result, does not depend on the number of threads.
+pub const EPISODES_PER_CHUNK: usize = 128;
+
+/// Work, in `steps × (d + 1) × (q + 1)`, from which the chunks run in parallel (rayon); below
+/// it the scheduling overhead exceeds the gain (`docs/performance.md`). Results do not depend
+/// on it.
+pub const PARALLEL_MIN_WORK: usize = 1 << 18;
+
+/// Per-step vectors buffered before the matrix products: about 256 KiB (G: 64 to 4096 steps;
+/// GB: 32 to 128 episodes, so that each product has a reasonable inner dimension).
+const CHUNK_VALUES: usize = 32_768;
 
 /// Reusable accumulators for the estimators, so that repeated calls (GIRL evaluates the
 /// gradient hundreds of times on one dataset) reuse their buffers instead of allocating them
 /// again once they have grown to the problem's size.
 ///
-/// Buffers are sized per call: `O(d·q)` for R and RB; a chunk of per-step vectors (about
-/// 256 KiB) for G and GB; `O(T_max·d·q)` for GB's per-time-step baselines;
-/// `O((d+1)² + (d+1)·q)` for eNAC; plus the per-episode contributions (`O(N·d·q)`) in
-/// [`Workspace::estimate`]. Nothing is allocated per step or per episode; the running score
-/// `S_t` is updated in place.
+/// Buffers are sized per call: per chunk of [`EPISODES_PER_CHUNK`] episodes, `O(d·q)` partial
+/// sums for R, RB, G, `O(T_max·d·q)` for GB's per-time-step baselines, `O((d+1)² + (d+1)·q)`
+/// for eNAC; a block of buffered per-step vectors (about 256 KiB) for G and GB; and in
+/// [`Workspace::estimate`] the per-episode contributions (`O(N·d·q)`) and, for GB, the running
+/// scores of the traversal (`O(N·T_max·d)`). Nothing is allocated per step or per episode; when
+/// the chunks run in parallel, each rayon task allocates its own per-step buffers once.
 #[derive(Default)]
 pub struct Workspace {
     /// `γᵗ`, `t < T_max`.
     gamma_pow: Vec<f64>,
+    /// Per-step buffers of the calling thread.
+    scratch: Scratch,
+    /// Partial sums, one slot per chunk.
+    partials: Vec<f64>,
+    /// The partial sums added in chunk order.
+    totals: Vec<f64>,
+    /// The `d × q` estimate (row-major `p·q + r`) after a fast-path kernel.
+    acc: Vec<f64>,
+    /// Per-episode contributions `c_i` (`N × d × q`, each row-major: index `p·q + r`),
+    /// [`Workspace::estimate`] only.
+    contrib: Vec<f64>,
+    /// Per-episode data of the traversal: `[S⁽ⁱ⁾ ; R_i]` (RB), `[ψ_i ; R_i]` (eNAC), the running
+    /// scores `S_{t,p}` chunk by chunk as `[p][episode][t]` (GB), [`Workspace::estimate`] only.
+    per_episode: Vec<f64>,
+    /// Baselines of RB (`d × q`, row-major) and GB (`[p][t][r]`) for the contributions; the
+    /// mean of the contributions in the statistics.
+    baseline: Vec<f64>,
+    enac: EnacSolver,
+}
+
+/// Per-step buffers, one set per thread.
+#[derive(Default)]
+struct Scratch {
     /// `g_t` (length `d`).
     score: Vec<f64>,
-    /// `S_t = Σ_{k≤t} g_k` for R/RB/G/GB, `Σ_{k≤t} γᵏ g_k` then `ψ_i` for eNAC (length `d`, or
-    /// `d+1` for eNAC).
+    /// `S_t` (or `Σ γᵏ g_k`, then `ψ_i`, for eNAC).
     running: Vec<f64>,
     /// Per-step rewards `φ(t)` when the source does not lend them (length `q`).
     phi: Vec<f64>,
-    /// `γᵗ φ(t)` (length `q`).
-    discounted: Vec<f64>,
     /// Episode return `R_i = Σ_t γᵗ φ(t)` (length `q`).
     ret: Vec<f64>,
-    /// Main `d × q` accumulator and result (row-major, `p·q + r`); `(d+1)×(d+1)` normal matrix
-    /// for eNAC.
-    acc: Vec<f64>,
-    /// Second accumulator: `Σ S_p² R_r` (RB), `Σ_t S_t ⊗ γᵗφ_t` column-major (G fast path),
-    /// the per-time-step blocks (GB), `Σ ψ R_r` (eNAC).
-    acc2: Vec<f64>,
-    /// `Σ S_p²` (RB) or `Σ_i S_{t,p}²` per `t` (GB with standard errors).
-    acc_sq: Vec<f64>,
-    /// `Σ S_p` (RB) or `Σ_i S_{t,p}` per `t` (GB with standard errors).
-    acc_lin: Vec<f64>,
-    /// Left factors of the chunked products (G, GB fast paths).
+    /// Left factors of the chunked products.
     lhs: Vec<f64>,
-    /// Right factors of the chunked products (G, GB fast paths).
+    /// Right factors of the chunked products.
     rhs: Vec<f64>,
-    /// Per-episode contributions `c_i` (`N × d × q`), [`Workspace::estimate`] only.
-    contrib: Vec<f64>,
-    /// Per-episode scores `S⁽ⁱ⁾` (RB) or `ψ_i` and `R_i` (eNAC), [`Workspace::estimate`] only.
-    per_episode: Vec<f64>,
-    enac: EnacSolver,
+    /// Centred contributions, GB baseline corrections.
+    tmp: Vec<f64>,
+}
+
+impl Scratch {
+    fn size(&mut self, d: usize, q: usize) {
+        zeroed(&mut self.score, d);
+        zeroed(&mut self.phi, q);
+        zeroed(&mut self.ret, q);
+        zeroed(&mut self.running, d + 1);
+    }
 }
 
 /// Clears `v` and sets it to `len` zeros, reusing its capacity.
@@ -63,6 +104,15 @@ pub struct Workspace {
 fn zeroed(v: &mut Vec<f64>, len: usize) {
     v.clear();
     v.resize(len, 0.0);
+}
+
+/// `v` with at least `len` elements (contents unspecified: callers write before reading).
+#[inline]
+fn sized(v: &mut Vec<f64>, len: usize) -> &mut [f64] {
+    if v.len() < len {
+        v.resize(len, 0.0);
+    }
+    &mut v[..len]
 }
 
 fn all_finite(v: &[f64]) -> bool {
@@ -117,10 +167,6 @@ fn add_products(dst: &mut [f64], lhs: &[f64], rhs: &[f64], a: usize, b: usize, k
     matmul(dst, Accum::Add, u, v.transpose(), 1.0, Par::Seq);
 }
 
-/// Per-step vectors buffered before the matrix products: about 256 KiB (G: 64 to 4096 steps;
-/// GB: 32 to 256 episodes, so that each product has a reasonable inner dimension).
-const CHUNK_VALUES: usize = 32_768;
-
 /// Problem dimensions of one call.
 #[derive(Clone, Copy)]
 struct Dims {
@@ -135,8 +181,116 @@ struct Ctx<'a, P: ?Sized, W: ?Sized> {
     policy: &'a P,
     rewards: &'a W,
     dims: Dims,
+    /// `γᵗ`, `t < T_max`.
+    gamma_pow: &'a [f64],
 }
 
+/// How the episodes of one call are split into chunks, and whether the chunks run in parallel.
+#[derive(Clone, Copy)]
+struct Plan {
+    n: usize,
+    n_chunks: usize,
+    parallel: bool,
+}
+
+impl Plan {
+    fn new(data: &Dataset, dims: Dims) -> Self {
+        let n_chunks = dims.n.div_ceil(EPISODES_PER_CHUNK).max(1);
+        let work = data
+            .total_steps()
+            .saturating_mul(dims.d + 1)
+            .saturating_mul(dims.q + 1);
+        Self {
+            n: dims.n,
+            n_chunks,
+            parallel: n_chunks > 1 && work >= PARALLEL_MIN_WORK,
+        }
+    }
+
+    fn episodes(&self, chunk: usize) -> Range<usize> {
+        chunk * EPISODES_PER_CHUNK..((chunk + 1) * EPISODES_PER_CHUNK).min(self.n)
+    }
+}
+
+/// `buf` cut into `n_chunks` consecutive pieces of `per_chunk` values (the last ones shorter
+/// or empty when `buf` runs out).
+fn pieces(buf: &mut [f64], per_chunk: usize, n_chunks: usize) -> Vec<&mut [f64]> {
+    let mut out = Vec::with_capacity(n_chunks);
+    let mut rest = buf;
+    for _ in 0..n_chunks {
+        let take = per_chunk.min(rest.len());
+        let (piece, tail) = std::mem::take(&mut rest).split_at_mut(take);
+        out.push(piece);
+        rest = tail;
+    }
+    out
+}
+
+/// One chunk's outputs: its partial-sum slot and its pieces of two per-episode buffers.
+struct Job<'a> {
+    chunk: usize,
+    partial: &'a mut [f64],
+    first: &'a mut [f64],
+    second: &'a mut [f64],
+}
+
+/// Runs `kernel(scratch, episodes, partial, first, second)` on every chunk: `partials` gets a
+/// zeroed slot of `partial_len` per chunk, `first` and `second` are cut into pieces of
+/// `first_len` and `second_len` per chunk. In order on the calling thread, or on rayon when
+/// the plan says so; each chunk's arithmetic is the same either way.
+fn run_chunks<F>(
+    plan: Plan,
+    scratch: &mut Scratch,
+    partials: &mut Vec<f64>,
+    partial_len: usize,
+    (first, first_len): (&mut [f64], usize),
+    (second, second_len): (&mut [f64], usize),
+    kernel: F,
+) where
+    F: Fn(&mut Scratch, Range<usize>, &mut [f64], &mut [f64], &mut [f64]) + Sync,
+{
+    zeroed(partials, plan.n_chunks * partial_len);
+    let mut jobs: Vec<Job<'_>> = pieces(partials, partial_len, plan.n_chunks)
+        .into_iter()
+        .zip(pieces(first, first_len, plan.n_chunks))
+        .zip(pieces(second, second_len, plan.n_chunks))
+        .enumerate()
+        .map(|(chunk, ((partial, first), second))| Job {
+            chunk,
+            partial,
+            first,
+            second,
+        })
+        .collect();
+    let run = |s: &mut Scratch, job: &mut Job<'_>| {
+        kernel(
+            s,
+            plan.episodes(job.chunk),
+            job.partial,
+            job.first,
+            job.second,
+        )
+    };
+    if plan.parallel {
+        jobs.par_iter_mut()
+            .for_each_init(Scratch::default, |s, job| run(s, job));
+    } else {
+        for job in &mut jobs {
+            run(scratch, job);
+        }
+    }
+}
+
+/// `out ← Σ_c partials[c]`, added in chunk order.
+fn reduce_in_order(partials: &[f64], partial_len: usize, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend_from_slice(&partials[..partial_len]);
+    for slot in partials.chunks_exact(partial_len).skip(1) {
+        for (o, &v) in out.iter_mut().zip(slot) {
+            *o += v;
+        }
+    }
+}
 /// Checks the arguments shared by every entry point and returns the dimensions.
 fn validate<P, W>(
     estimator: Estimator,
@@ -232,13 +386,67 @@ where
     }
 }
 
+/// The per-call buffers the kernels write, borrowed from a [`Workspace`] field by field.
+struct Buffers<'w> {
+    scratch: &'w mut Scratch,
+    partials: &'w mut Vec<f64>,
+    totals: &'w mut Vec<f64>,
+    acc: &'w mut Vec<f64>,
+    contrib: &'w mut Vec<f64>,
+    per_episode: &'w mut Vec<f64>,
+    baseline: &'w mut Vec<f64>,
+    enac: &'w mut EnacSolver,
+}
+
+/// `v` resized to exactly `len` (contents unspecified: callers write before reading).
+fn resized(v: &mut Vec<f64>, len: usize) {
+    if v.len() > len {
+        v.truncate(len);
+    } else {
+        v.resize(len, 0.0);
+    }
+}
+
+/// `c[p·q + r] = a_p b_r`.
+#[inline(always)]
+fn set_outer(c: &mut [f64], a: &[f64], b: &[f64]) {
+    for (row, &ap) in c.chunks_exact_mut(b.len()).zip(a) {
+        for (x, &br) in row.iter_mut().zip(b) {
+            *x = ap * br;
+        }
+    }
+}
+
+/// Undiscounted episode score `S⁽ⁱ⁾` into `s.running[..d]`, discounted return `R_i` into
+/// `s.ret`.
+#[inline(always)]
+fn score_and_return<P, W>(ctx: &Ctx<'_, P, W>, i: usize, s: &mut Scratch)
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let ep = ctx.data.episode(i);
+    let running = &mut s.running[..ctx.dims.d];
+    running.fill(0.0);
+    s.ret.fill(0.0);
+    for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+        let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+        for (x, &g) in running.iter_mut().zip(&s.score) {
+            *x += g;
+        }
+        for (x, &f) in s.ret.iter_mut().zip(phi) {
+            *x += w * f;
+        }
+    }
+}
+
 impl Workspace {
     /// An empty workspace; buffers grow on first use.
     pub fn new() -> Self {
         Self::default()
     }
 
-    fn prepare(&mut self, data: &Dataset, gamma: f64, dims: Dims) {
+    fn prepare(&mut self, data: &Dataset, gamma: f64) {
         let t_max = data.max_episode_len();
         self.gamma_pow.clear();
         let mut g = 1.0;
@@ -246,10 +454,37 @@ impl Workspace {
             self.gamma_pow.push(g);
             g *= gamma;
         }
-        zeroed(&mut self.score, dims.d);
-        zeroed(&mut self.phi, dims.q);
-        zeroed(&mut self.discounted, dims.q);
-        zeroed(&mut self.ret, dims.q);
+    }
+
+    /// The context of one call and the buffers, borrowed separately.
+    fn split<'w, 'a, P: ?Sized, W: ?Sized>(
+        &'w mut self,
+        data: &'a Dataset,
+        policy: &'a P,
+        rewards: &'a W,
+        dims: Dims,
+    ) -> (Ctx<'a, P, W>, Buffers<'w>)
+    where
+        'w: 'a,
+    {
+        let ctx = Ctx {
+            data,
+            policy,
+            rewards,
+            dims,
+            gamma_pow: &self.gamma_pow,
+        };
+        let buffers = Buffers {
+            scratch: &mut self.scratch,
+            partials: &mut self.partials,
+            totals: &mut self.totals,
+            acc: &mut self.acc,
+            contrib: &mut self.contrib,
+            per_episode: &mut self.per_episode,
+            baseline: &mut self.baseline,
+            enac: &mut self.enac,
+        };
+        (ctx, buffers)
     }
 
     /// Writes the `d × q` Jacobian estimate into `out` (shape `d × q`, `d = policy.n_params()`,
@@ -287,28 +522,24 @@ impl Workspace {
                 found: out.ncols(),
             });
         }
-        self.prepare(data, gamma, dims);
-        let ctx = Ctx {
-            data,
-            policy,
-            rewards,
-            dims,
-        };
+        self.prepare(data, gamma);
+        let (ctx, mut b) = self.split(data, policy, rewards, dims);
+        let plan = Plan::new(data, dims);
         match estimator {
-            Estimator::Reinforce => self.reinforce(&ctx, false)?,
-            Estimator::ReinforceBaseline => self.reinforce_baseline(&ctx, false)?,
-            Estimator::Gpomdp => self.gpomdp_fast(&ctx)?,
-            Estimator::GpomdpBaseline => self.gpomdp_baseline_fast(&ctx)?,
+            Estimator::Reinforce => reinforce_jacobian(&ctx, plan, &mut b)?,
+            Estimator::ReinforceBaseline => reinforce_baseline(&ctx, plan, &mut b, false)?,
+            Estimator::Gpomdp => gpomdp_jacobian(&ctx, plan, &mut b)?,
+            Estimator::GpomdpBaseline => gpomdp_baseline_jacobian(&ctx, plan, &mut b)?,
             Estimator::Enac => {
-                self.enac_pass(&ctx, false)?;
-                self.enac_solve(dims)?;
+                enac_pass(&ctx, plan, &mut b, false)?;
+                enac_solve(&mut b, dims)?;
             }
         }
         // After a fast-path kernel `acc` holds the d × q estimate, row-major.
         let (d, q) = (dims.d, dims.q);
         for p in 0..d {
             for r in 0..q {
-                out[(p, r)] = self.acc[p * q + r];
+                out[(p, r)] = b.acc[p * q + r];
             }
         }
         Ok(())
@@ -333,7 +564,10 @@ impl Workspace {
     }
 
     /// The Jacobian estimate with standard errors and per-column covariances; see
-    /// [`estimate_with_rewards`](crate::estimate_with_rewards) for the formulas.
+    /// [`estimate_with_rewards`](crate::estimate_with_rewards) for the formulas. One traversal
+    /// of the data: the per-episode contributions are formed during it (R, G), or from the
+    /// per-episode quantities it kept once the baselines are known (RB: `S⁽ⁱ⁾`, `R_i`; GB: the
+    /// running scores `S_t`), never by calling the policy again.
     pub fn estimate<P, W>(
         &mut self,
         estimator: Estimator,
@@ -347,610 +581,781 @@ impl Workspace {
         W: StepRewards + ?Sized,
     {
         let dims = validate(estimator, data, policy, gamma, rewards)?;
-        self.prepare(data, gamma, dims);
-        let ctx = Ctx {
-            data,
-            policy,
-            rewards,
-            dims,
-        };
+        self.prepare(data, gamma);
+        let (ctx, mut b) = self.split(data, policy, rewards, dims);
+        let plan = Plan::new(data, dims);
         match estimator {
-            Estimator::Reinforce => self.reinforce(&ctx, true)?,
-            Estimator::ReinforceBaseline => self.reinforce_baseline(&ctx, true)?,
-            Estimator::Gpomdp => self.gpomdp_contributions(&ctx)?,
-            Estimator::GpomdpBaseline => self.gpomdp_baseline_contributions(&ctx)?,
-            Estimator::Enac => return self.enac_estimate(&ctx),
+            Estimator::Reinforce => reinforce_contributions(&ctx, plan, &mut b),
+            Estimator::ReinforceBaseline => reinforce_baseline(&ctx, plan, &mut b, true)?,
+            Estimator::Gpomdp => gpomdp_contributions(&ctx, plan, &mut b),
+            Estimator::GpomdpBaseline => gpomdp_baseline_contributions(&ctx, plan, &mut b)?,
+            Estimator::Enac => return enac_estimate(&ctx, plan, &mut b),
         }
-        Ok(self.summarize_contributions(estimator, dims))
+        summarize_contributions(&ctx, plan, &mut b, estimator)
     }
+}
 
-    /// Undiscounted episode score `S⁽ⁱ⁾` into `running` and discounted return `R_i` into `ret`.
-    #[inline(always)]
-    fn episode_score_and_return<P, W>(&mut self, ctx: &Ctx<'_, P, W>, i: usize)
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let ep = ctx.data.episode(i);
-        self.running.fill(0.0);
-        self.ret.fill(0.0);
-        for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
-            let phi = observe(
-                ctx.policy,
-                ctx.rewards,
-                &ep,
-                t,
-                &mut self.score,
-                &mut self.phi,
-            );
-            for (s, &g) in self.running.iter_mut().zip(&self.score) {
-                *s += g;
+/// R fast path: chunk partials `Σ_i S⁽ⁱ⁾ R_iᵀ` (row-major), then `acc = Σ / N`.
+fn reinforce_jacobian<P, W>(ctx: &Ctx<'_, P, W>, plan: Plan, b: &mut Buffers<'_>) -> Result<()>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let dq = d * q;
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        dq,
+        (&mut [], 0),
+        (&mut [], 0),
+        |s, episodes, partial, _, _| {
+            s.size(d, q);
+            for i in episodes {
+                score_and_return(ctx, i, s);
+                add_outer(partial, &s.running[..d], &s.ret);
             }
-            for (x, &f) in self.ret.iter_mut().zip(phi) {
-                *x += w * f;
+        },
+    );
+    reduce_in_order(b.partials, dq, b.acc);
+    scale(b.acc, 1.0 / n as f64);
+    ensure_finite(ctx, &[b.acc])
+}
+
+/// R: `contrib[i] = c_i = S⁽ⁱ⁾ R_iᵀ`, formed during the traversal.
+fn reinforce_contributions<P, W>(ctx: &Ctx<'_, P, W>, plan: Plan, b: &mut Buffers<'_>)
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let dq = d * q;
+    resized(b.contrib, n * dq);
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        0,
+        (b.contrib, EPISODES_PER_CHUNK * dq),
+        (&mut [], 0),
+        |s, episodes, _, contrib, _| {
+            s.size(d, q);
+            for (c, i) in contrib.chunks_exact_mut(dq).zip(episodes) {
+                score_and_return(ctx, i, s);
+                set_outer(c, &s.running[..d], &s.ret);
             }
-        }
-    }
+        },
+    );
+}
 
-    /// R: `c_i = S⁽ⁱ⁾ R_iᵀ`. Fast path: `acc = (1/N) Σ_i c_i`; `store`: `contrib[i] = c_i`.
-    fn reinforce<P, W>(&mut self, ctx: &Ctx<'_, P, W>, store: bool) -> Result<()>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let Dims { n, d, q } = ctx.dims;
-        let dq = d * q;
-        zeroed(&mut self.acc, dq);
-        zeroed(&mut self.running, d);
-        if store {
-            zeroed(&mut self.contrib, n * dq);
-        }
-        for i in 0..n {
-            self.episode_score_and_return(ctx, i);
-            let target = if store {
-                &mut self.contrib[i * dq..(i + 1) * dq]
-            } else {
-                &mut self.acc[..]
-            };
-            add_outer(target, &self.running, &self.ret);
-        }
-        scale(&mut self.acc, 1.0 / n as f64);
-        ensure_finite(
-            ctx,
-            &[&self.acc, &self.contrib[..if store { n * dq } else { 0 }]],
-        )
-    }
-
-    /// RB: accumulates `Σ S_p R_r`, `Σ S_p² R_r`, `Σ S_p²`, `Σ S_p`, then
-    /// `ĝ_{p,r} = (Σ S_p R_r − b_{p,r} Σ S_p) / N`.
-    fn reinforce_baseline<P, W>(&mut self, ctx: &Ctx<'_, P, W>, store: bool) -> Result<()>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let Dims { n, d, q } = ctx.dims;
-        let dq = d * q;
-        zeroed(&mut self.acc, dq);
-        zeroed(&mut self.acc2, dq);
-        zeroed(&mut self.acc_sq, d);
-        zeroed(&mut self.acc_lin, d);
-        zeroed(&mut self.running, d);
-        if store {
-            zeroed(&mut self.contrib, n * dq);
-            zeroed(&mut self.per_episode, n * d);
-        }
-        for i in 0..n {
-            self.episode_score_and_return(ctx, i);
-            for (p, &s) in self.running.iter().enumerate() {
-                let s2 = s * s;
-                self.acc_sq[p] += s2;
-                self.acc_lin[p] += s;
-                let sr = &mut self.acc[p * q..(p + 1) * q];
-                let s2r = &mut self.acc2[p * q..(p + 1) * q];
-                for ((x, y), &r) in sr.iter_mut().zip(s2r.iter_mut()).zip(&self.ret) {
-                    *x += s * r;
-                    *y += s2 * r;
+/// RB: chunk partials `[Σ S_p R_r ; Σ S_p² R_r ; Σ S_p² ; Σ S_p]`, then
+/// `b_{p,r} = Σ S_p² R_r / Σ S_p²` and either `ĝ_{p,r} = (Σ S_p R_r − b_{p,r} Σ S_p) / N`
+/// (fast path) or, from the kept `[S⁽ⁱ⁾ ; R_i]`, `c_{i,p,r} = S_p⁽ⁱ⁾ (R_{i,r} − b_{p,r})`.
+fn reinforce_baseline<P, W>(
+    ctx: &Ctx<'_, P, W>,
+    plan: Plan,
+    b: &mut Buffers<'_>,
+    store: bool,
+) -> Result<()>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let dq = d * q;
+    let len = 2 * dq + 2 * d;
+    let kept = if store { d + q } else { 0 };
+    resized(b.per_episode, n * kept);
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        len,
+        (b.per_episode, EPISODES_PER_CHUNK * kept),
+        (&mut [], 0),
+        |s, episodes, partial, per_episode, _| {
+            s.size(d, q);
+            let (sr, rest) = partial.split_at_mut(dq);
+            let (s2r, rest) = rest.split_at_mut(dq);
+            let (sq, lin) = rest.split_at_mut(d);
+            for (k, i) in episodes.enumerate() {
+                score_and_return(ctx, i, s);
+                for (p, &sp) in s.running[..d].iter().enumerate() {
+                    let s2 = sp * sp;
+                    sq[p] += s2;
+                    lin[p] += sp;
+                    let rows = sr[p * q..(p + 1) * q]
+                        .iter_mut()
+                        .zip(&mut s2r[p * q..(p + 1) * q]);
+                    for ((x, y), &r) in rows.zip(&s.ret) {
+                        *x += sp * r;
+                        *y += s2 * r;
+                    }
+                }
+                if store {
+                    let slot = &mut per_episode[k * kept..(k + 1) * kept];
+                    slot[..d].copy_from_slice(&s.running[..d]);
+                    slot[d..].copy_from_slice(&s.ret);
                 }
             }
-            if store {
-                add_outer(
-                    &mut self.contrib[i * dq..(i + 1) * dq],
-                    &self.running,
-                    &self.ret,
-                );
-                self.per_episode[i * d..(i + 1) * d].copy_from_slice(&self.running);
-            }
+        },
+    );
+    reduce_in_order(b.partials, len, b.totals);
+    ensure_finite(ctx, &[b.totals])?;
+    let (sr, rest) = b.totals.split_at(dq);
+    let (s2r, rest) = rest.split_at(dq);
+    let (sq, lin) = rest.split_at(d);
+    resized(b.baseline, dq);
+    for p in 0..d {
+        for r in 0..q {
+            b.baseline[p * q + r] = if sq[p] > 0.0 {
+                s2r[p * q + r] / sq[p]
+            } else {
+                0.0
+            };
         }
-        ensure_finite(ctx, &[&self.acc, &self.acc_sq])?;
-        // acc2 ← b_{p,r}.
+    }
+    if !store {
+        let inv_n = 1.0 / n as f64;
+        resized(b.acc, dq);
         for p in 0..d {
-            let denom = self.acc_sq[p];
-            for b in &mut self.acc2[p * q..(p + 1) * q] {
-                *b = if denom > 0.0 { *b / denom } else { 0.0 };
+            for r in 0..q {
+                let k = p * q + r;
+                b.acc[k] = (sr[k] - b.baseline[k] * lin[p]) * inv_n;
             }
         }
-        if store {
-            for i in 0..n {
-                let scores = &self.per_episode[i * d..(i + 1) * d];
-                let c = &mut self.contrib[i * dq..(i + 1) * dq];
-                for p in 0..d {
-                    for r in 0..q {
-                        c[p * q + r] -= scores[p] * self.acc2[p * q + r];
+        return ensure_finite(ctx, &[b.acc]);
+    }
+    resized(b.contrib, n * dq);
+    let baseline = &*b.baseline;
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        0,
+        (b.per_episode, EPISODES_PER_CHUNK * kept),
+        (b.contrib, EPISODES_PER_CHUNK * dq),
+        |_, _, _, per_episode, contrib| {
+            for (slot, c) in per_episode
+                .chunks_exact(kept)
+                .zip(contrib.chunks_exact_mut(dq))
+            {
+                let (scores, ret) = slot.split_at(d);
+                for (p, row) in c.chunks_exact_mut(q).enumerate() {
+                    for (r, x) in row.iter_mut().enumerate() {
+                        *x = scores[p] * (ret[r] - baseline[p * q + r]);
                     }
                 }
             }
-            ensure_finite(ctx, &[&self.contrib])
-        } else {
-            let inv_n = 1.0 / n as f64;
+        },
+    );
+    Ok(())
+}
+
+/// G fast path: chunk partials `X = Σ_i Σ_t S_t (γᵗφ_t)ᵀ` (column-major) as blocked matrix
+/// products `X += U Vᵀ`, the columns of `U` (`d × k`) and `V` (`q × k`) being `S_t` and `γᵗφ_t`
+/// of consecutive steps (across the chunk's episodes); then `ĝ = X / N`.
+fn gpomdp_jacobian<P, W>(ctx: &Ctx<'_, P, W>, plan: Plan, b: &mut Buffers<'_>) -> Result<()>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let dq = d * q;
+    let block = (CHUNK_VALUES / (d + q).max(1)).clamp(64, 4096);
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        dq,
+        (&mut [], 0),
+        (&mut [], 0),
+        |s, episodes, partial, _, _| {
+            s.size(d, q);
+            let lhs = sized(&mut s.lhs, block * d);
+            let rhs = sized(&mut s.rhs, block * q);
+            let running = &mut s.running[..d];
+            let mut filled = 0;
+            for i in episodes {
+                let ep = ctx.data.episode(i);
+                running.fill(0.0);
+                for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+                    let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+                    let u = &mut lhs[filled * d..(filled + 1) * d];
+                    for ((x, us), &g) in running.iter_mut().zip(u).zip(&s.score) {
+                        *x += g;
+                        *us = *x;
+                    }
+                    for (v, &f) in rhs[filled * q..(filled + 1) * q].iter_mut().zip(phi) {
+                        *v = w * f;
+                    }
+                    filled += 1;
+                    if filled == block {
+                        add_products(partial, lhs, rhs, d, q, filled);
+                        filled = 0;
+                    }
+                }
+            }
+            add_products(partial, lhs, rhs, d, q, filled);
+        },
+    );
+    reduce_in_order(b.partials, dq, b.totals);
+    // Column-major d × q → row-major, divided by N.
+    resized(b.acc, dq);
+    let inv_n = 1.0 / n as f64;
+    for p in 0..d {
+        for r in 0..q {
+            b.acc[p * q + r] = b.totals[r * d + p] * inv_n;
+        }
+    }
+    ensure_finite(ctx, &[b.acc])
+}
+
+/// G: `contrib[i] = c_i = Σ_t S_t (γᵗφ_t)ᵀ`, one `d × T_i × q` product per episode.
+fn gpomdp_contributions<P, W>(ctx: &Ctx<'_, P, W>, plan: Plan, b: &mut Buffers<'_>)
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let dq = d * q;
+    let t_max = ctx.gamma_pow.len();
+    resized(b.contrib, n * dq);
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        0,
+        (b.contrib, EPISODES_PER_CHUNK * dq),
+        (&mut [], 0),
+        |s, episodes, _, contrib, _| {
+            s.size(d, q);
+            let lhs = sized(&mut s.lhs, t_max * d);
+            let rhs = sized(&mut s.rhs, t_max * q);
+            let running = &mut s.running[..d];
+            for (c, i) in contrib.chunks_exact_mut(dq).zip(episodes) {
+                let ep = ctx.data.episode(i);
+                running.fill(0.0);
+                for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+                    let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+                    let u = &mut lhs[t * d..(t + 1) * d];
+                    for ((x, us), &g) in running.iter_mut().zip(u).zip(&s.score) {
+                        *x += g;
+                        *us = *x;
+                    }
+                    for (v, &f) in rhs[t * q..(t + 1) * q].iter_mut().zip(phi) {
+                        *v = w * f;
+                    }
+                }
+                let steps = ep.len();
+                let u = MatRef::from_column_major_slice(&lhs[..steps * d], d, steps);
+                let v = MatRef::from_column_major_slice(&rhs[..steps * q], q, steps);
+                let c = MatMut::from_row_major_slice_mut(c, d, q);
+                matmul(c, Accum::Replace, u, v.transpose(), 1.0, Par::Seq);
+            }
+        },
+    );
+}
+
+/// Episodes per block of GB's buffered per-step vectors, for `width` values per step.
+fn gb_block(t_max: usize, width: usize) -> usize {
+    (CHUNK_VALUES / (t_max * width).max(1)).clamp(32, EPISODES_PER_CHUNK)
+}
+
+/// GB fast path, as small matrix products. Per time step `t` a `2d × (q+1)` block
+/// (column-major) `block_t = Σ_i [S_t ; S_t²] [γᵗφ_t ; 1]ᵀ` holds, column `r < q`,
+/// `[X_t[·,r] ; Y_t[·,r]]` with `X_t = Σ_i S_t ⊗ γᵗφ_t` and `Y_t = Σ_i S_t² ⊗ γᵗφ_t`
+/// (componentwise squares), and, column `q`, `[W_t ; Z_t]` with `W_t = Σ_i S_t`,
+/// `Z_t = Σ_i S_t²`. Within a chunk, blocks of episodes are buffered, then
+/// `block_t += U_t V_tᵀ` by one faer product per `t` (`U_t`: `2d × episodes`, `V_t`:
+/// `(q+1) × episodes`, zero columns for episodes shorter than `t + 1`). Finally
+/// `ĝ_{p,r} = (1/N) Σ_t (X_t − (Y_t / Z_t) W_t)_{p,r}`.
+fn gpomdp_baseline_jacobian<P, W>(
+    ctx: &Ctx<'_, P, W>,
+    plan: Plan,
+    b: &mut Buffers<'_>,
+) -> Result<()>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let (wu, wv, t_max) = (2 * d, q + 1, ctx.gamma_pow.len());
+    let block = wu * wv;
+    let per_block = gb_block(t_max, wu + wv);
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        t_max * block,
+        (&mut [], 0),
+        (&mut [], 0),
+        |s, episodes, partial, _, _| {
+            s.size(d, q);
+            let lhs = sized(&mut s.lhs, t_max * per_block * wu);
+            let rhs = sized(&mut s.rhs, t_max * per_block * wv);
+            let running = &mut s.running[..d];
+            for first in episodes.clone().step_by(per_block) {
+                let len = per_block.min(episodes.end - first);
+                for e in 0..len {
+                    let ep = ctx.data.episode(first + e);
+                    running.fill(0.0);
+                    for (t, &w) in ctx.gamma_pow.iter().enumerate() {
+                        let at = t * per_block + e;
+                        let u = &mut lhs[at * wu..(at + 1) * wu];
+                        let v = &mut rhs[at * wv..(at + 1) * wv];
+                        if t >= ep.len() {
+                            u.fill(0.0);
+                            v.fill(0.0);
+                            continue;
+                        }
+                        let phi =
+                            observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+                        let (u_s, u_s2) = u.split_at_mut(d);
+                        let per_component = running.iter_mut().zip(u_s).zip(u_s2);
+                        for (((x, us), us2), &g) in per_component.zip(&s.score) {
+                            *x += g;
+                            *us = *x;
+                            *us2 = *x * *x;
+                        }
+                        for (c, &f) in v.iter_mut().zip(phi) {
+                            *c = w * f;
+                        }
+                        v[q] = 1.0;
+                    }
+                }
+                for t in 0..t_max {
+                    add_products(
+                        &mut partial[t * block..(t + 1) * block],
+                        &lhs[t * per_block * wu..(t + 1) * per_block * wu],
+                        &rhs[t * per_block * wv..(t + 1) * per_block * wv],
+                        wu,
+                        wv,
+                        len,
+                    );
+                }
+            }
+        },
+    );
+    reduce_in_order(b.partials, t_max * block, b.totals);
+    resized(b.acc, d * q);
+    b.acc.fill(0.0);
+    for block_t in b.totals.chunks_exact(block) {
+        let (cols, last) = block_t.split_at(q * wu);
+        let (lin, sq) = last.split_at(d);
+        for (r, col) in cols.chunks_exact(wu).enumerate() {
+            let (x, y) = col.split_at(d);
             for p in 0..d {
-                for r in 0..q {
-                    let k = p * q + r;
-                    self.acc[k] = (self.acc[k] - self.acc2[k] * self.acc_lin[p]) * inv_n;
-                }
+                let baseline_term = if sq[p] > 0.0 {
+                    y[p] / sq[p] * lin[p]
+                } else {
+                    0.0
+                };
+                b.acc[p * q + r] += x[p] - baseline_term;
             }
-            ensure_finite(ctx, &[&self.acc])
         }
     }
+    scale(b.acc, 1.0 / n as f64);
+    ensure_finite(ctx, &[b.acc, b.totals])
+}
 
-    /// G fast path: `X = Σ_i Σ_t S_t (γᵗφ_t)ᵀ` as chunked matrix products `X += U Vᵀ`, the
-    /// columns of `U` (`d × chunk`) and `V` (`q × chunk`) being `S_t` and `γᵗφ_t` of
-    /// consecutive steps (across episodes); then `ĝ = X / N`.
-    fn gpomdp_fast<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<()>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let Dims { n, d, q } = ctx.dims;
-        let chunk = (CHUNK_VALUES / (d + q).max(1)).clamp(64, 4096);
-        zeroed(&mut self.acc2, d * q);
-        zeroed(&mut self.lhs, chunk * d);
-        zeroed(&mut self.rhs, chunk * q);
-        zeroed(&mut self.running, d);
-        let mut filled = 0;
-        for i in 0..n {
-            let ep = ctx.data.episode(i);
-            self.running.fill(0.0);
-            for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
-                let phi = observe(
-                    ctx.policy,
-                    ctx.rewards,
-                    &ep,
-                    t,
-                    &mut self.score,
-                    &mut self.phi,
-                );
-                let u = &mut self.lhs[filled * d..(filled + 1) * d];
-                for ((s, us), &g) in self.running.iter_mut().zip(u).zip(&self.score) {
-                    *s += g;
-                    *us = *s;
+/// GB with per-episode contributions, in one traversal.
+///
+/// During it, per chunk: the running scores `S_t` are kept (`per_episode`, `[p][episode][t]`,
+/// zero beyond an episode's end); blocks of episodes buffer `S_t²` and `[γᵗφ_t ; 1]` per step,
+/// from which one product per `t` accumulates `Y_t = Σ_i S_t² ⊗ γᵗφ_t` and `Z_t = Σ_i S_t²`
+/// (a `d × (q+1)` partial per `t`); and each episode's `X_i = Σ_t S_t (γᵗφ_t)ᵀ` is one
+/// `d × T_i × q` product into `contrib[i]`. After the chunk partials are added in order,
+/// `b_t = Y_t / Z_t` (0 where `Z_t = 0`), and per chunk and component `p` one product
+/// `(episodes × T_max)·(T_max × q)` gives `Σ_t S_{t,p} b_{t,p,·}`, subtracted from
+/// `contrib`: `c_i = X_i − Σ_t S_t ∘ b_t`.
+fn gpomdp_baseline_contributions<P, W>(
+    ctx: &Ctx<'_, P, W>,
+    plan: Plan,
+    b: &mut Buffers<'_>,
+) -> Result<()>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let dq = d * q;
+    let (wv, t_max) = (q + 1, ctx.gamma_pow.len());
+    let block = d * wv;
+    let per_block = gb_block(t_max, d + wv);
+    // Running scores of one chunk: `[p][episode in chunk][t]`, `p` strides of `stride_p`.
+    let stride_p = EPISODES_PER_CHUNK * t_max;
+    let kept = d * stride_p;
+    resized(b.contrib, n * dq);
+    resized(b.per_episode, plan.n_chunks * kept);
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        t_max * block,
+        (b.contrib, EPISODES_PER_CHUNK * dq),
+        (b.per_episode, kept),
+        |s, episodes, partial, contrib, scores| {
+            s.size(d, q);
+            let lhs = sized(&mut s.lhs, t_max * per_block * d);
+            let rhs = sized(&mut s.rhs, t_max * per_block * wv);
+            let running = &mut s.running[..d];
+            for first in episodes.clone().step_by(per_block) {
+                let len = per_block.min(episodes.end - first);
+                for e in 0..len {
+                    let k = first - episodes.start + e;
+                    let ep = ctx.data.episode(first + e);
+                    running.fill(0.0);
+                    for (t, &w) in ctx.gamma_pow.iter().enumerate() {
+                        let at = t * per_block + e;
+                        let u = &mut lhs[at * d..(at + 1) * d];
+                        let v = &mut rhs[at * wv..(at + 1) * wv];
+                        // S_{t,p} for p = 0..d, `stride_p` apart.
+                        let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
+                        if t >= ep.len() {
+                            u.fill(0.0);
+                            v.fill(0.0);
+                            kept.take(d).for_each(|x| *x = 0.0);
+                            continue;
+                        }
+                        let phi =
+                            observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+                        let per_component = running.iter_mut().zip(u.iter_mut()).zip(kept);
+                        for (((x, us2), slot), &g) in per_component.zip(&s.score) {
+                            *x += g;
+                            *us2 = *x * *x;
+                            *slot = *x;
+                        }
+                        for (c, &f) in v.iter_mut().zip(phi) {
+                            *c = w * f;
+                        }
+                        v[q] = 1.0;
+                    }
                 }
-                for (v, &f) in self.rhs[filled * q..(filled + 1) * q].iter_mut().zip(phi) {
-                    *v = w * f;
+                for t in 0..t_max {
+                    add_products(
+                        &mut partial[t * block..(t + 1) * block],
+                        &lhs[t * per_block * d..(t + 1) * per_block * d],
+                        &rhs[t * per_block * wv..(t + 1) * per_block * wv],
+                        d,
+                        wv,
+                        len,
+                    );
                 }
-                filled += 1;
-                if filled == chunk {
-                    add_products(&mut self.acc2, &self.lhs, &self.rhs, d, q, filled);
-                    filled = 0;
-                }
-            }
-        }
-        add_products(&mut self.acc2, &self.lhs, &self.rhs, d, q, filled);
-        // acc2 (column-major d × q) → acc (row-major), divided by N.
-        zeroed(&mut self.acc, d * q);
-        let inv_n = 1.0 / n as f64;
-        for p in 0..d {
-            for r in 0..q {
-                self.acc[p * q + r] = self.acc2[r * d + p] * inv_n;
-            }
-        }
-        ensure_finite(ctx, &[&self.acc])
-    }
-
-    /// G with per-episode contributions: `contrib[i] = Σ_t S_t (γᵗφ_t)ᵀ`.
-    fn gpomdp_contributions<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<()>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let Dims { n, d, q } = ctx.dims;
-        let dq = d * q;
-        zeroed(&mut self.running, d);
-        zeroed(&mut self.contrib, n * dq);
-        for i in 0..n {
-            let ep = ctx.data.episode(i);
-            self.running.fill(0.0);
-            let target = &mut self.contrib[i * dq..(i + 1) * dq];
-            for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
-                let phi = observe(
-                    ctx.policy,
-                    ctx.rewards,
-                    &ep,
-                    t,
-                    &mut self.score,
-                    &mut self.phi,
-                );
-                for (s, &g) in self.running.iter_mut().zip(&self.score) {
-                    *s += g;
-                }
-                for (x, &f) in self.discounted.iter_mut().zip(phi) {
-                    *x = w * f;
-                }
-                add_outer(target, &self.running, &self.discounted);
-            }
-        }
-        ensure_finite(ctx, &[&self.contrib])
-    }
-
-    /// GB fast path, as small matrix products. Per time step `t` a `2d × (q+1)` block
-    /// (column-major) `block_t = Σ_i [S_t ; S_t²] [γᵗφ_t ; 1]ᵀ` holds, column `r < q`,
-    /// `[X_t[·,r] ; Y_t[·,r]]` with `X_t = Σ_i S_t ⊗ γᵗφ_t` and `Y_t = Σ_i S_t² ⊗ γᵗφ_t`
-    /// (componentwise squares), and, column `q`, `[W_t ; Z_t]` with `W_t = Σ_i S_t`,
-    /// `Z_t = Σ_i S_t²`. Episodes are processed in chunks: the per-step vectors of a chunk are
-    /// written to two buffers, then `block_t += U_t V_tᵀ` by one faer product per `t`
-    /// (`U_t`: `2d × chunk`, `V_t`: `(q+1) × chunk`, zero columns for episodes shorter than
-    /// `t + 1`). Finally `ĝ_{p,r} = (1/N) Σ_t (X_t − (Y_t / Z_t) W_t)_{p,r}`.
-    fn gpomdp_baseline_fast<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<()>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let Dims { n, d, q } = ctx.dims;
-        let (wu, wv, t_max) = (2 * d, q + 1, self.gamma_pow.len());
-        let chunk = (CHUNK_VALUES / (t_max * (wu + wv)).max(1))
-            .clamp(32, 256)
-            .min(n);
-        let block = wu * wv;
-        zeroed(&mut self.acc2, t_max * block);
-        zeroed(&mut self.lhs, t_max * chunk * wu);
-        zeroed(&mut self.rhs, t_max * chunk * wv);
-        zeroed(&mut self.running, d);
-        for first in (0..n).step_by(chunk) {
-            let len = chunk.min(n - first);
-            for b in 0..len {
-                let ep = ctx.data.episode(first + b);
-                self.running.fill(0.0);
-                for (t, &w) in self.gamma_pow.iter().enumerate() {
-                    let at = t * chunk + b;
-                    let u = &mut self.lhs[at * wu..(at + 1) * wu];
-                    let v = &mut self.rhs[at * wv..(at + 1) * wv];
-                    if t >= ep.len() {
-                        u.fill(0.0);
-                        v.fill(0.0);
+                for e in 0..len {
+                    let k = first - episodes.start + e;
+                    let steps = ctx.data.episode(first + e).len();
+                    let c =
+                        MatMut::from_row_major_slice_mut(&mut contrib[k * dq..(k + 1) * dq], d, q);
+                    if steps == 0 {
                         continue;
                     }
-                    let phi = observe(
-                        ctx.policy,
-                        ctx.rewards,
-                        &ep,
-                        t,
-                        &mut self.score,
-                        &mut self.phi,
+                    let s_i = MatRef::from_row_major_slice_with_stride(
+                        &scores[k * t_max..],
+                        d,
+                        steps,
+                        stride_p,
                     );
-                    let (u_s, u_s2) = u.split_at_mut(d);
-                    let per_component = self.running.iter_mut().zip(u_s).zip(u_s2);
-                    for (((s, us), us2), &g) in per_component.zip(&self.score) {
-                        *s += g;
-                        *us = *s;
-                        *us2 = *s * *s;
-                    }
-                    for (c, &f) in v.iter_mut().zip(phi) {
-                        *c = w * f;
-                    }
-                    v[q] = 1.0;
+                    let f_i = MatRef::from_row_major_slice_with_stride(
+                        &rhs[e * wv..],
+                        steps,
+                        q,
+                        per_block * wv,
+                    );
+                    matmul(c, Accum::Replace, s_i, f_i, 1.0, Par::Seq);
                 }
             }
-            for t in 0..t_max {
-                add_products(
-                    &mut self.acc2[t * block..(t + 1) * block],
-                    &self.lhs[t * chunk * wu..(t + 1) * chunk * wu],
-                    &self.rhs[t * chunk * wv..(t + 1) * chunk * wv],
-                    wu,
-                    wv,
-                    len,
-                );
-            }
-        }
-        zeroed(&mut self.acc, d * q);
-        for block_t in self.acc2.chunks_exact(block) {
-            let (cols, last) = block_t.split_at(q * wu);
-            let (lin, sq) = last.split_at(d);
-            for (r, col) in cols.chunks_exact(wu).enumerate() {
-                let (x, y) = col.split_at(d);
-                for p in 0..d {
-                    let baseline_term = if sq[p] > 0.0 {
-                        y[p] / sq[p] * lin[p]
-                    } else {
-                        0.0
-                    };
-                    self.acc[p * q + r] += x[p] - baseline_term;
-                }
-            }
-        }
-        scale(&mut self.acc, 1.0 / n as f64);
-        ensure_finite(ctx, &[&self.acc, &self.acc2])
-    }
-
-    /// GB with per-episode contributions. First pass: per step `c_i += S_t ⊗ γᵗφ_t`,
-    /// `Y_t += S_t² ⊗ γᵗφ_t`, `Z_t += S_t²`; then `b_t = Y_t / Z_t` and a second pass
-    /// (running scores recomputed) `c_i −= Σ_t S_t ∘ b_t`.
-    fn gpomdp_baseline_contributions<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<()>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let Dims { n, d, q } = ctx.dims;
-        let dq = d * q;
-        let t_max = self.gamma_pow.len();
-        zeroed(&mut self.acc2, t_max * dq);
-        zeroed(&mut self.acc_sq, t_max * d);
-        zeroed(&mut self.running, d);
-        zeroed(&mut self.contrib, n * dq);
-        for i in 0..n {
-            let ep = ctx.data.episode(i);
-            self.running.fill(0.0);
-            let x = &mut self.contrib[i * dq..(i + 1) * dq];
-            let per_step = self
-                .gamma_pow
-                .iter()
-                .zip(self.acc2.chunks_exact_mut(dq))
-                .zip(self.acc_sq.chunks_exact_mut(d))
-                .take(ep.len());
-            for (t, ((&w, y), z)) in per_step.enumerate() {
-                let phi = observe(
-                    ctx.policy,
-                    ctx.rewards,
-                    &ep,
-                    t,
-                    &mut self.score,
-                    &mut self.phi,
-                );
-                for (s, &g) in self.running.iter_mut().zip(&self.score) {
-                    *s += g;
-                }
-                for (v, &f) in self.discounted.iter_mut().zip(phi) {
-                    *v = w * f;
-                }
-                let rows = x
-                    .chunks_exact_mut(q)
-                    .zip(y.chunks_exact_mut(q))
-                    .zip(z.iter_mut())
-                    .zip(&self.running);
-                for (((x_row, y_row), z), &s) in rows {
-                    let s2 = s * s;
-                    *z += s2;
-                    let pairs = x_row.iter_mut().zip(y_row.iter_mut());
-                    for ((xv, yv), &f) in pairs.zip(&self.discounted) {
-                        *xv += s * f;
-                        *yv += s2 * f;
-                    }
-                }
-            }
-        }
-        ensure_finite(ctx, &[&self.contrib, &self.acc_sq])?;
-        // acc2 ← b_{t,p,r}.
-        for (b_t, z_t) in self
-            .acc2
-            .chunks_exact_mut(dq)
-            .zip(self.acc_sq.chunks_exact(d))
-        {
-            for (b_row, &z) in b_t.chunks_exact_mut(q).zip(z_t) {
-                for b in b_row {
-                    *b = if z > 0.0 { *b / z } else { 0.0 };
-                }
-            }
-        }
-        for i in 0..n {
-            let ep = ctx.data.episode(i);
-            self.running.fill(0.0);
-            let c = &mut self.contrib[i * dq..(i + 1) * dq];
-            for (t, b_t) in self.acc2.chunks_exact(dq).take(ep.len()).enumerate() {
-                ctx.policy.score(ep.state(t), ep.action(t), &mut self.score);
-                for (s, &g) in self.running.iter_mut().zip(&self.score) {
-                    *s += g;
-                }
-                let rows = c
-                    .chunks_exact_mut(q)
-                    .zip(b_t.chunks_exact(q))
-                    .zip(&self.running);
-                for ((c_row, b_row), &s) in rows {
-                    for (cv, &b) in c_row.iter_mut().zip(b_row) {
-                        *cv -= s * b;
-                    }
-                }
-            }
-        }
-        ensure_finite(ctx, &[&self.contrib])
-    }
-
-    /// eNAC pass: `acc = Σ ψψᵀ` (`(d+1)²`), `acc2 = Σ ψ R_iᵀ` (`(d+1) × q`); with `store`,
-    /// `per_episode[i] = [ψ_i ; R_i]`.
-    fn enac_pass<P, W>(&mut self, ctx: &Ctx<'_, P, W>, store: bool) -> Result<()>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let Dims { n, d, q } = ctx.dims;
-        let k = d + 1;
-        zeroed(&mut self.acc, k * k);
-        zeroed(&mut self.acc2, k * q);
-        zeroed(&mut self.running, k);
-        if store {
-            zeroed(&mut self.per_episode, n * (k + q));
-        }
-        for i in 0..n {
-            let ep = ctx.data.episode(i);
-            self.running.fill(0.0);
-            self.ret.fill(0.0);
-            for (t, &w) in self.gamma_pow[..ep.len()].iter().enumerate() {
-                let phi = observe(
-                    ctx.policy,
-                    ctx.rewards,
-                    &ep,
-                    t,
-                    &mut self.score,
-                    &mut self.phi,
-                );
-                for (s, &g) in self.running.iter_mut().zip(&self.score) {
-                    *s += w * g;
-                }
-                for (x, &f) in self.ret.iter_mut().zip(phi) {
-                    *x += w * f;
-                }
-            }
-            self.running[d] = 1.0;
-            add_outer(&mut self.acc, &self.running, &self.running);
-            add_outer(&mut self.acc2, &self.running, &self.ret);
-            if store {
-                let slot = &mut self.per_episode[i * (k + q)..(i + 1) * (k + q)];
-                slot[..k].copy_from_slice(&self.running);
-                slot[k..].copy_from_slice(&self.ret);
-            }
-        }
-        // Before the SVD, which must never see a non-finite matrix.
-        ensure_finite(ctx, &[&self.acc, &self.acc2])
-    }
-
-    /// Solves the eNAC normal equations: `acc2 ← x = G · acc2` (`(d+1) × q`) and `acc` ← its
-    /// first `d` rows (the estimate). Returns the numerical rank of `Σ ψψᵀ`.
-    fn enac_solve(&mut self, dims: Dims) -> Result<usize> {
-        let (d, q) = (dims.d, dims.q);
-        let k = d + 1;
-        let rank = self.enac.factor(&self.acc, k)?;
-        // x = G B, written into acc (k × q), then copied back into acc2.
-        zeroed(&mut self.acc, k * q);
-        let g = &self.enac.ginv;
-        for a in 0..k {
-            let x_row = &mut self.acc[a * q..(a + 1) * q];
-            for b in 0..k {
-                let gab = g[a * k + b];
-                for (x, &rhs) in x_row.iter_mut().zip(&self.acc2[b * q..(b + 1) * q]) {
-                    *x += gab * rhs;
-                }
-            }
-        }
-        self.acc2.clear();
-        self.acc2.extend_from_slice(&self.acc);
-        self.acc.truncate(d * q);
-        if !all_finite(&self.acc) {
-            return Err(GradientError::Overflow);
-        }
-        Ok(rank)
-    }
-
-    fn enac_estimate<P, W>(&mut self, ctx: &Ctx<'_, P, W>) -> Result<GradientEstimate>
-    where
-        P: DifferentiablePolicy + ?Sized,
-        W: StepRewards + ?Sized,
-    {
-        let Dims { n, d, q } = ctx.dims;
-        let k = d + 1;
-        self.enac_pass(ctx, true)?;
-        let rank = self.enac_solve(ctx.dims)?;
-        let jacobian = Mat::from_fn(d, q, |p, r| self.acc[p * q + r]);
-        let mut warnings = Vec::new();
-        if rank < k {
-            warnings.push(format!(
-                "eNAC: the normal equations Σψψᵀ are singular (numerical rank {rank} of {k}, \
-                 relative tolerance {ENAC_RELATIVE_TOLERANCE:e} after equilibration); a \
-                 pseudo-inverse was used"
-            ));
-        }
-        let (stderr, covariance) = if n <= rank {
-            warnings.push(format!(
-                "eNAC: {n} episode(s) for a design of rank {rank}: the residual variance and the \
-                 standard errors are undefined"
-            ));
-            (None, None)
-        } else {
-            // σ̂_r² = RSS_r / (N − rank), residuals from the stored ψ_i and R_i.
-            let mut rss = vec![0.0; q];
-            for slot in self.per_episode.chunks_exact(k + q) {
-                let (psi, ret) = slot.split_at(k);
-                for r in 0..q {
-                    let fit: f64 = (0..k).map(|a| psi[a] * self.acc2[a * q + r]).sum();
-                    let e = ret[r] - fit;
-                    rss[r] += e * e;
-                }
-            }
-            let dof = (n - rank) as f64;
-            let g = &self.enac.ginv;
-            let stderr = Mat::from_fn(d, q, |p, r| (rss[r] / dof * g[p * k + p]).max(0.0).sqrt());
-            let covariance = (0..q)
-                .map(|r| {
-                    let s2 = rss[r] / dof;
-                    Mat::from_fn(d, d, |a, b| n as f64 * s2 * g[a * k + b])
-                })
-                .collect();
-            (Some(stderr), Some(covariance))
-        };
-        Ok(GradientEstimate {
-            jacobian,
-            stderr,
-            covariance,
-            n_episodes: n,
-            estimator: Estimator::Enac,
-            warnings,
-        })
-    }
-
-    /// Mean, standard errors and column covariances of the stored contributions `c_i`.
-    fn summarize_contributions(&self, estimator: Estimator, dims: Dims) -> GradientEstimate {
-        let Dims { n, d, q } = dims;
-        let dq = d * q;
-        let nf = n as f64;
-        let mut mean = vec![0.0; dq];
-        for c in self.contrib.chunks_exact(dq) {
-            for (m, &v) in mean.iter_mut().zip(c) {
-                *m += v;
-            }
-        }
-        for m in &mut mean {
-            *m /= nf;
-        }
-        let jacobian = Mat::from_fn(d, q, |p, r| mean[p * q + r]);
-        if n < 2 {
-            return GradientEstimate {
-                jacobian,
-                stderr: None,
-                covariance: None,
-                n_episodes: n,
-                estimator,
-                warnings: vec![
-                    "one episode: standard errors and covariances are undefined".to_string(),
-                ],
-            };
-        }
-        // C_r[a][b] = Σ_i (c_{i,a,r} − m_{a,r})(c_{i,b,r} − m_{b,r}) / (N − 1).
-        let mut cov = vec![0.0; q * d * d];
-        let mut centered = vec![0.0; dq];
-        for c in self.contrib.chunks_exact(dq) {
-            for ((x, &v), &m) in centered.iter_mut().zip(c).zip(&mean) {
-                *x = v - m;
-            }
+        },
+    );
+    reduce_in_order(b.partials, t_max * block, b.totals);
+    ensure_finite(ctx, &[b.totals])?;
+    // b_{t,p,r} into `baseline` as `[p][t][r]`.
+    resized(b.baseline, d * t_max * q);
+    for (t, block_t) in b.totals.chunks_exact(block).enumerate() {
+        let z = &block_t[q * d..];
+        for p in 0..d {
             for r in 0..q {
-                let block = &mut cov[r * d * d..(r + 1) * d * d];
-                for a in 0..d {
-                    let xa = centered[a * q + r];
-                    for b in 0..d {
-                        block[a * d + b] += xa * centered[b * q + r];
-                    }
-                }
+                b.baseline[(p * t_max + t) * q + r] = if z[p] > 0.0 {
+                    block_t[r * d + p] / z[p]
+                } else {
+                    0.0
+                };
             }
         }
-        let denom = nf - 1.0;
-        let covariance: Vec<Mat<f64>> = (0..q)
-            .map(|r| Mat::from_fn(d, d, |a, b| cov[r * d * d + a * d + b] / denom))
+    }
+    let baseline = &*b.baseline;
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        0,
+        (b.contrib, EPISODES_PER_CHUNK * dq),
+        (b.per_episode, kept),
+        |_, episodes, _, contrib, scores| {
+            let len = episodes.len();
+            for p in 0..d {
+                let s_p = MatRef::from_row_major_slice(
+                    &scores[p * stride_p..p * stride_p + len * t_max],
+                    len,
+                    t_max,
+                );
+                let b_p = MatRef::from_row_major_slice(
+                    &baseline[p * t_max * q..(p + 1) * t_max * q],
+                    t_max,
+                    q,
+                );
+                // Rows `c_{i,p,·}` of the chunk's contributions, `d·q` apart: the transpose of
+                // a column-major view (faer 0.24's `from_row_major_slice_with_stride_mut`
+                // builds a column-major view instead).
+                let c_p = MatMut::from_column_major_slice_with_stride_mut(
+                    &mut contrib[p * q..],
+                    q,
+                    len,
+                    dq,
+                )
+                .transpose_mut();
+                matmul(c_p, Accum::Add, s_p, b_p, -1.0, Par::Seq);
+            }
+        },
+    );
+    Ok(())
+}
+
+/// eNAC pass: chunk partials `[Σ ψψᵀ ((d+1)², row-major) ; Σ ψ R_iᵀ ((d+1) × q)]`, added in
+/// order into `totals`; with `store`, `per_episode[i] = [ψ_i ; R_i]`.
+fn enac_pass<P, W>(ctx: &Ctx<'_, P, W>, plan: Plan, b: &mut Buffers<'_>, store: bool) -> Result<()>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let k = d + 1;
+    let len = k * k + k * q;
+    let kept = if store { k + q } else { 0 };
+    resized(b.per_episode, n * kept);
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        len,
+        (b.per_episode, EPISODES_PER_CHUNK * kept),
+        (&mut [], 0),
+        |s, episodes, partial, per_episode, _| {
+            s.size(d, q);
+            let (normal, rhs) = partial.split_at_mut(k * k);
+            for (slot, i) in episodes.enumerate() {
+                let ep = ctx.data.episode(i);
+                let psi = &mut s.running[..k];
+                psi.fill(0.0);
+                s.ret.fill(0.0);
+                for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+                    let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+                    for (x, &g) in psi.iter_mut().zip(&s.score) {
+                        *x += w * g;
+                    }
+                    for (x, &f) in s.ret.iter_mut().zip(phi) {
+                        *x += w * f;
+                    }
+                }
+                psi[d] = 1.0;
+                add_outer(normal, psi, psi);
+                add_outer(rhs, psi, &s.ret);
+                if store {
+                    let out = &mut per_episode[slot * kept..(slot + 1) * kept];
+                    out[..k].copy_from_slice(psi);
+                    out[k..].copy_from_slice(&s.ret);
+                }
+            }
+        },
+    );
+    reduce_in_order(b.partials, len, b.totals);
+    // Before the SVD, which must never see a non-finite matrix.
+    ensure_finite(ctx, &[b.totals])
+}
+
+/// Solves the eNAC normal equations: `baseline ← x = G · Σψ Rᵀ` (`(d+1) × q`, row-major) and
+/// `acc` ← its first `d` rows (the estimate). Returns the numerical rank of `Σ ψψᵀ`.
+fn enac_solve(b: &mut Buffers<'_>, dims: Dims) -> Result<usize> {
+    let (d, q) = (dims.d, dims.q);
+    let k = d + 1;
+    let (normal, rhs) = b.totals.split_at(k * k);
+    let rank = b.enac.factor(normal, k)?;
+    zeroed(b.baseline, k * q);
+    let g = &b.enac.ginv;
+    for a in 0..k {
+        let x_row = &mut b.baseline[a * q..(a + 1) * q];
+        for c in 0..k {
+            let gac = g[a * k + c];
+            for (x, &y) in x_row.iter_mut().zip(&rhs[c * q..(c + 1) * q]) {
+                *x += gac * y;
+            }
+        }
+    }
+    b.acc.clear();
+    b.acc.extend_from_slice(&b.baseline[..d * q]);
+    if !all_finite(b.acc) {
+        return Err(GradientError::Overflow);
+    }
+    Ok(rank)
+}
+
+fn enac_estimate<P, W>(
+    ctx: &Ctx<'_, P, W>,
+    plan: Plan,
+    b: &mut Buffers<'_>,
+) -> Result<GradientEstimate>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let k = d + 1;
+    enac_pass(ctx, plan, b, true)?;
+    let rank = enac_solve(b, ctx.dims)?;
+    let jacobian = Mat::from_fn(d, q, |p, r| b.acc[p * q + r]);
+    let mut warnings = Vec::new();
+    if rank < k {
+        warnings.push(format!(
+            "eNAC: the normal equations Σψψᵀ are singular (numerical rank {rank} of {k}, \
+             relative tolerance {ENAC_RELATIVE_TOLERANCE:e} after equilibration); a \
+             pseudo-inverse was used"
+        ));
+    }
+    let (stderr, covariance) = if n <= rank {
+        warnings.push(format!(
+            "eNAC: {n} episode(s) for a design of rank {rank}: the residual variance and the \
+             standard errors are undefined"
+        ));
+        (None, None)
+    } else {
+        // σ̂_r² = RSS_r / (N − rank), residuals from the kept ψ_i and R_i.
+        let x = &*b.baseline;
+        let mut rss = vec![0.0; q];
+        for slot in b.per_episode.chunks_exact(k + q) {
+            let (psi, ret) = slot.split_at(k);
+            for r in 0..q {
+                let fit: f64 = (0..k).map(|a| psi[a] * x[a * q + r]).sum();
+                let e = ret[r] - fit;
+                rss[r] += e * e;
+            }
+        }
+        let dof = (n - rank) as f64;
+        let g = &b.enac.ginv;
+        let stderr = Mat::from_fn(d, q, |p, r| (rss[r] / dof * g[p * k + p]).max(0.0).sqrt());
+        let covariance = (0..q)
+            .map(|r| {
+                let s2 = rss[r] / dof;
+                Mat::from_fn(d, d, |a, c| n as f64 * s2 * g[a * k + c])
+            })
             .collect();
-        let stderr = Mat::from_fn(d, q, |p, r| (covariance[r][(p, p)] / nf).sqrt());
-        GradientEstimate {
+        (Some(stderr), Some(covariance))
+    };
+    Ok(GradientEstimate {
+        jacobian,
+        stderr,
+        covariance,
+        n_episodes: n,
+        estimator: Estimator::Enac,
+        warnings,
+    })
+}
+
+/// Mean, standard errors and column covariances of the contributions `c_i` in `contrib`:
+/// chunk partial sums added in order give the mean `m`; then per chunk the centred rows
+/// `c_i − m` and, per column `r`, one product `Aᵀ A` (`A`: episodes × `d`) give
+/// `Σ_i (c_{i,·,r} − m_{·,r})(c_{i,·,r} − m_{·,r})ᵀ`, again added in chunk order.
+fn summarize_contributions<P, W>(
+    ctx: &Ctx<'_, P, W>,
+    plan: Plan,
+    b: &mut Buffers<'_>,
+    estimator: Estimator,
+) -> Result<GradientEstimate>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let dq = d * q;
+    let nf = n as f64;
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        dq,
+        (b.contrib, EPISODES_PER_CHUNK * dq),
+        (&mut [], 0),
+        |_, _, partial, contrib, _| {
+            for c in contrib.chunks_exact(dq) {
+                for (m, &v) in partial.iter_mut().zip(c) {
+                    *m += v;
+                }
+            }
+        },
+    );
+    reduce_in_order(b.partials, dq, b.baseline);
+    scale(b.baseline, 1.0 / nf);
+    let mean = &*b.baseline;
+    ensure_finite(ctx, &[mean])?;
+    let jacobian = Mat::from_fn(d, q, |p, r| mean[p * q + r]);
+    if n < 2 {
+        return Ok(GradientEstimate {
             jacobian,
-            stderr: Some(stderr),
-            covariance: Some(covariance),
+            stderr: None,
+            covariance: None,
             n_episodes: n,
             estimator,
-            warnings: Vec::new(),
-        }
+            warnings: vec![
+                "one episode: standard errors and covariances are undefined".to_string(),
+            ],
+        });
     }
+    let dd = d * d;
+    run_chunks(
+        plan,
+        b.scratch,
+        b.partials,
+        q * dd,
+        (b.contrib, EPISODES_PER_CHUNK * dq),
+        (&mut [], 0),
+        |s, episodes, partial, contrib, _| {
+            let len = episodes.len();
+            // Centred and transposed per episode, `[r][p]`, so that column `r` is `d`
+            // consecutive values.
+            let centred = sized(&mut s.tmp, len * dq);
+            for (x, c) in centred.chunks_exact_mut(dq).zip(contrib.chunks_exact(dq)) {
+                for p in 0..d {
+                    for r in 0..q {
+                        x[r * d + p] = c[p * q + r] - mean[p * q + r];
+                    }
+                }
+            }
+            let a = MatRef::from_row_major_slice(centred, len, dq);
+            for (r, block) in partial.chunks_exact_mut(dd).enumerate() {
+                let a_r = a.subcols(r * d, d);
+                let dst = MatMut::from_column_major_slice_mut(block, d, d);
+                matmul(dst, Accum::Add, a_r.transpose(), a_r, 1.0, Par::Seq);
+            }
+        },
+    );
+    reduce_in_order(b.partials, q * dd, b.totals);
+    ensure_finite(ctx, &[b.totals])?;
+    let denom = nf - 1.0;
+    // Symmetric by construction up to rounding; the lower triangle is used for both halves.
+    let covariance: Vec<Mat<f64>> = b
+        .totals
+        .chunks_exact(dd)
+        .map(|block| Mat::from_fn(d, d, |a, c| block[a.max(c) + a.min(c) * d] / denom))
+        .collect();
+    let stderr = Mat::from_fn(d, q, |p, r| (covariance[r][(p, p)] / nf).sqrt());
+    Ok(GradientEstimate {
+        jacobian,
+        stderr: Some(stderr),
+        covariance: Some(covariance),
+        n_episodes: n,
+        estimator,
+        warnings: Vec::new(),
+    })
 }
 
 fn scale(v: &mut [f64], factor: f64) {

@@ -803,3 +803,154 @@ fn overflowing_sums_of_finite_scores_are_reported() {
         );
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Chunked parallel reduction: bit-identical for any thread count.
+// ---------------------------------------------------------------------------------------------
+
+/// Every bit of an estimate: D, standard errors, covariances.
+fn estimate_bits(e: &girl_gradient::GradientEstimate) -> Vec<u64> {
+    let mut bits = Vec::new();
+    let mut push = |m: &Mat<f64>| {
+        for j in 0..m.ncols() {
+            for i in 0..m.nrows() {
+                bits.push(m[(i, j)].to_bits());
+            }
+        }
+    };
+    push(&e.jacobian);
+    if let Some(s) = &e.stderr {
+        push(s);
+    }
+    for c in e.covariance.iter().flatten() {
+        push(c);
+    }
+    bits
+}
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+}
+
+/// A problem large enough for the parallel path: several chunks and work above the threshold.
+fn parallel_problem() -> (Dataset, GaussianPolicy) {
+    let (data, policy) = random_problem(
+        41,
+        3,
+        2,
+        4,
+        5 * girl_gradient::EPISODES_PER_CHUNK / 2,
+        60,
+        false,
+    );
+    let work = data.total_steps() * (policy.n_params() + 1) * (data.feature_dim() + 1);
+    assert!(work >= girl_gradient::PARALLEL_MIN_WORK, "work {work}");
+    assert!(data.n_episodes() > 2 * girl_gradient::EPISODES_PER_CHUNK);
+    (data, policy)
+}
+
+#[test]
+fn results_are_bit_identical_for_1_2_and_4_threads() {
+    let (data, policy) = parallel_problem();
+    let gamma = 0.97;
+    for estimator in Estimator::ALL {
+        let run = |threads: usize| {
+            pool(threads).install(|| {
+                let d = jacobian(estimator, &data, &policy, gamma).unwrap();
+                let e = estimate(estimator, &data, &policy, gamma).unwrap();
+                (d, e)
+            })
+        };
+        let (d1, e1) = run(1);
+        assert!(
+            e1.stderr.is_some() && e1.covariance.is_some(),
+            "{estimator}"
+        );
+        for threads in [2, 4] {
+            let (d, e) = run(threads);
+            let bits = |m: &Mat<f64>| {
+                estimate_bits(&girl_gradient::GradientEstimate {
+                    jacobian: m.clone(),
+                    stderr: None,
+                    covariance: None,
+                    n_episodes: 0,
+                    estimator,
+                    warnings: Vec::new(),
+                })
+            };
+            assert_eq!(
+                bits(&d),
+                bits(&d1),
+                "{estimator}: jacobian, {threads} threads"
+            );
+            assert_eq!(
+                estimate_bits(&e),
+                estimate_bits(&e1),
+                "{estimator}: estimate, {threads} threads"
+            );
+        }
+    }
+}
+
+#[test]
+fn chunked_parallel_estimates_match_the_textbook() {
+    // Above the parallel threshold, on 2 threads: D, standard errors and covariances against the
+    // per-episode textbook formulas (docs/method.md §3.7), written independently above.
+    let (data, policy) = parallel_problem();
+    let gamma = 0.97;
+    pool(2).install(|| {
+        for estimator in Estimator::ALL {
+            if estimator == Estimator::Enac {
+                continue;
+            }
+            let c = textbook_contributions(estimator, &data, &policy, gamma);
+            let (n, d, q) = (c.len(), policy.n_params(), data.feature_dim());
+            let nf = n as f64;
+            let mean = Mat::from_fn(d, q, |p, r| c.iter().map(|ci| ci[p][r]).sum::<f64>() / nf);
+            let est = estimate(estimator, &data, &policy, gamma).unwrap();
+            assert_close(&est.jacobian, &mean, 1e-11, 1e-12, estimator.long_name());
+            let fast = jacobian(estimator, &data, &policy, gamma).unwrap();
+            assert_close(&fast, &mean, 1e-11, 1e-12, "jacobian");
+            let cov = est.covariance.as_ref().unwrap();
+            let stderr = est.stderr.as_ref().unwrap();
+            for r in 0..q {
+                let expected = Mat::from_fn(d, d, |a, b| {
+                    c.iter()
+                        .map(|ci| (ci[a][r] - mean[(a, r)]) * (ci[b][r] - mean[(b, r)]))
+                        .sum::<f64>()
+                        / (nf - 1.0)
+                });
+                assert_close(&cov[r], &expected, 1e-10, 1e-12, "covariance");
+                for p in 0..d {
+                    let se = (expected[(p, p)] / nf).sqrt();
+                    assert!(
+                        (stderr[(p, r)] - se).abs() <= 1e-10 * se,
+                        "{estimator} stderr"
+                    );
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn estimates_inside_a_busy_pool_equal_the_sequential_ones() {
+    // Experiments parallelize over cells: estimators called from inside a pool whose workers
+    // are all busy run their chunks by work stealing in that pool, with the same results.
+    use rayon::prelude::*;
+    let (data, policy) = parallel_problem();
+    let expected: Vec<_> = Estimator::ALL
+        .iter()
+        .map(|&e| estimate_bits(&pool(1).install(|| estimate(e, &data, &policy, 0.9).unwrap())))
+        .collect();
+    let got: Vec<_> = pool(2).install(|| {
+        Estimator::ALL
+            .par_iter()
+            .map(|&e| estimate_bits(&estimate(e, &data, &policy, 0.9).unwrap()))
+            .collect()
+    });
+    assert_eq!(got, expected);
+}

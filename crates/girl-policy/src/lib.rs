@@ -48,8 +48,9 @@ pub type Result<T, E = PolicyError> = std::result::Result<T, E>;
 ///
 /// Sampling comes from the [`ActionSampler`] supertrait. Implementations must not allocate in
 /// [`log_density`](Self::log_density) or [`score`](Self::score): estimators call them once per
-/// step.
-pub trait DifferentiablePolicy: ActionSampler {
+/// step. `Sync`, because the estimators evaluate the score of different episodes on several
+/// threads at once.
+pub trait DifferentiablePolicy: ActionSampler + Sync {
     /// Number of parameters `d`.
     fn n_params(&self) -> usize;
     /// The parameters `θ`.

@@ -30,8 +30,9 @@ use crate::{Result, SolveError};
 /// episodes (docs/method.md §1: on the pre-step state; the episode gives access to states, actions and
 /// the stored reward features).
 ///
-/// Implementations are called once per step per objective evaluation and must not allocate.
-pub trait ParametricReward {
+/// Implementations are called once per step per objective evaluation and must not allocate;
+/// `Sync`, because the estimators evaluate different episodes on several threads at once.
+pub trait ParametricReward: Sync {
     /// Number of parameters `q`.
     fn n_params(&self) -> usize;
 
