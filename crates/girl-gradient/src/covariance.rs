@@ -256,10 +256,12 @@ impl GradientSamples {
         let nf = n as f64;
         let mut warnings = Vec::new();
         let mut shrinkage = None;
+        let mut factor = None;
         let (matrix, singular) = match estimator {
             CovarianceEstimator::Sample => {
                 let scale = 1.0 / ((nf - 1.0) * nf);
                 let m = Mat::from_fn(dq, dq, |a, b| gram[(a, b)] * scale);
+                factor = Some((scale, 0.0));
                 if rank < dq {
                     warnings.push(format!(
                         "the per-episode gradient vectors span {rank} of {dq} directions \
@@ -304,6 +306,7 @@ impl GradientSamples {
                     1.0
                 };
                 shrinkage = Some(rho);
+                factor = Some(((1.0 - rho) / (nf * nf), rho * mu / nf));
                 let m = Mat::from_fn(dq, dq, |a, b| {
                     let target = if a == b { rho * mu } else { 0.0 };
                     (target + (1.0 - rho) * s[(a, b)]) / nf
@@ -328,6 +331,11 @@ impl GradientSamples {
             shrinkage,
             singular,
             warnings,
+            factor: factor.map(|(scale, identity)| CovarianceFactor {
+                centred: x,
+                scale,
+                identity,
+            }),
         })
     }
 }
@@ -364,6 +372,37 @@ pub struct JacobianCovariance {
     shrinkage: Option<f64>,
     singular: bool,
     warnings: Vec<String>,
+    factor: Option<CovarianceFactor>,
+}
+
+/// A factored form `M = scale·XᵀX + identity·I` of a covariance of `vec(D̂)`, with `X` the
+/// `N × dq` centred per-episode vectors (`x_i = v_i − v̄` in row `i`): sample
+/// (`scale = 1/(N(N−1))`, `identity = 0`) and Ledoit–Wolf (`scale = (1−ρ)/N²`,
+/// `identity = ρμ/N`). It lets Σ-GIRL form `Σ(ω) = scale·X(ω)ᵀX(ω) + identity·‖ω‖²·I` from
+/// `X(ω) = Σ_r ω_r X_r` without the cancellation of summing the blocks `ω_rω_sΣ_rs` when features
+/// nearly cancel episode by episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CovarianceFactor {
+    centred: Mat<f64>,
+    scale: f64,
+    identity: f64,
+}
+
+impl CovarianceFactor {
+    /// The `N × dq` centred per-episode vectors `X` (column `r·d + p`).
+    pub fn centred(&self) -> MatRef<'_, f64> {
+        self.centred.as_ref()
+    }
+
+    /// The coefficient of `XᵀX`.
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// The coefficient of `I`.
+    pub fn identity(&self) -> f64 {
+        self.identity
+    }
 }
 
 impl JacobianCovariance {
@@ -445,7 +484,14 @@ impl JacobianCovariance {
             shrinkage: None,
             singular,
             warnings,
+            factor: None,
         })
+    }
+
+    /// The factored form `scale·XᵀX + identity·I` when the estimator has one (sample,
+    /// Ledoit–Wolf); `None` for the diagonal estimator and [`JacobianCovariance::from_matrix`].
+    pub fn factor(&self) -> Option<&CovarianceFactor> {
+        self.factor.as_ref()
     }
 
     /// The `dq × dq` covariance of `vec(D̂)`.
@@ -689,6 +735,30 @@ mod tests {
                 assert!((lw.matrix()[(a, b)] - expected).abs() < 1e-14);
             }
         }
+    }
+
+    #[test]
+    fn factor_reproduces_the_matrix() {
+        let (n, d, q) = (6, 2, 3);
+        let s = GradientSamples::from_ndq(n, d, q, lcg_values(n * d * q, 4)).unwrap();
+        for e in [CovarianceEstimator::Sample, CovarianceEstimator::LedoitWolf] {
+            let c = s.covariance(e).unwrap();
+            let f = c.factor().unwrap();
+            let xtx = f.centred().transpose() * f.centred();
+            for a in 0..d * q {
+                for b in 0..d * q {
+                    let id = if a == b { f.identity() } else { 0.0 };
+                    let m = f.scale() * xtx[(a, b)] + id;
+                    assert!((m - c.matrix()[(a, b)]).abs() < 1e-15, "{e}");
+                }
+            }
+        }
+        assert!(
+            s.covariance(CovarianceEstimator::Diagonal)
+                .unwrap()
+                .factor()
+                .is_none()
+        );
     }
 
     #[test]

@@ -50,7 +50,8 @@ use girl_mdp::Dataset;
 use girl_policy::DifferentiablePolicy;
 
 pub use covariance::{
-    CovarianceEstimator, GradientSamples, JacobianCovariance, ParseCovarianceError,
+    CovarianceEstimator, CovarianceFactor, GradientSamples, JacobianCovariance,
+    ParseCovarianceError,
 };
 pub use enac::ENAC_RELATIVE_TOLERANCE;
 pub use error::{GradientError, Quantity};

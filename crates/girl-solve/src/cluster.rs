@@ -20,7 +20,7 @@ pub struct IntentionAgent {
 impl IntentionAgent {
     /// The agent with Σ-GIRL loss from `jacobian` and `covariance` (every feature kept). When
     /// `Σ(ω)` is singular at the barycentre or a vertex, the agent uses the ridge
-    /// `Σ(ω) + 1e-8·(tr Σ(ω)/d)·I` everywhere ([`IntentionAgent::is_ridged`]).
+    /// `Σ(ω) + 1e-8·Diag(Σ(ω))` everywhere ([`IntentionAgent::is_ridged`]).
     pub fn new(jacobian: &Mat<f64>, covariance: &JacobianCovariance) -> Result<Self> {
         let q = jacobian.ncols();
         let kept: Vec<usize> = (0..q).collect();
@@ -143,7 +143,8 @@ pub struct ClusteringResult {
 ///
 /// Restarts are deterministic (no random numbers): restart `ρ` seeds cluster 0 with the
 /// individual Σ-GIRL weights of agent `(seed + ρ) mod M`, then each further cluster with those
-/// of the agent worst explained so far (largest `min_k L_j(ω_k)`, ties to the lowest index).
+/// of the agent worst explained so far (largest `min_k L_j(ω_k)`, ties to the lowest index); a
+/// restart whose seeding repeats an earlier one is skipped (it would repeat its EM path).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IntentionClustering {
     clusters: usize,
@@ -284,19 +285,15 @@ impl IntentionClustering {
         best
     }
 
-    /// Each agent's own Σ-GIRL weights (starts: barycentre and vertices).
+    /// Each agent's own Σ-GIRL weights (from the barycentre: they only seed the restarts and
+    /// the first M-step).
     fn individual_weights(
         &self,
         agents: &[IntentionAgent],
         scratch: &mut Scratch,
     ) -> Result<Vec<Vec<f64>>> {
         let q = agents[0].n_features();
-        let mut starts = vec![vec![1.0 / q as f64; q]];
-        for r in 0..q {
-            let mut e = vec![0.0; q];
-            e[r] = 1.0;
-            starts.push(e);
-        }
+        let starts = vec![vec![1.0 / q as f64; q]];
         let m = agents.len();
         (0..m)
             .map(|j| {
@@ -334,6 +331,7 @@ impl IntentionClustering {
         let mut reports = Vec::new();
         let mut best: Option<EmState> = None;
         let restarts = self.restarts.min(m);
+        let mut seeded: Vec<Vec<Vec<f64>>> = Vec::new();
         for rho in 0..restarts {
             let first = ((self.seed % m as u64) as usize + rho) % m;
             // Farthest-point seeding in loss.
@@ -351,6 +349,10 @@ impl IntentionClustering {
                 }
                 omega.push(individual[worst.0].clone());
             }
+            if seeded.contains(&omega) {
+                continue; // the same seeding as an earlier restart: the same EM path
+            }
+            seeded.push(omega.clone());
             let mut z = vec![vec![0.0; kk]; m];
             let mut termination = ClusterTermination::IterationLimit;
             let mut iterations = 0;
@@ -393,7 +395,13 @@ impl IntentionClustering {
                             mean[r] += c * individual[j][r] / total;
                         }
                     }
-                    let starts = [omega[k].clone(), mean];
+                    // The z-weighted mean of individual weights only in the first M-step; later
+                    // the previous ω_k is a warm start.
+                    let starts = if it == 0 {
+                        vec![omega[k].clone(), mean]
+                    } else {
+                        vec![omega[k].clone()]
+                    };
                     if let Some((w, _)) = self.minimize(agents, &coef, &starts, &mut scratch) {
                         omega[k] = w;
                     }
@@ -591,7 +599,7 @@ mod tests {
             assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         }
         assert_eq!(result.termination, ClusterTermination::Converged);
-        assert_eq!(result.restarts.len(), 5);
+        assert!(!result.restarts.is_empty() && result.restarts.len() <= 5);
 
         // The information criterion picks K = 3.
         let (rows, best) = select_clusters(&agents, 5, &IntentionClustering::new(1)).unwrap();

@@ -20,38 +20,80 @@ use crate::preprocess::{DroppedFeature, PreprocessOptions, preprocess_jacobian};
 use crate::simplex::project_onto_simplex;
 use crate::{Girl, Pgirl, Result, SolveError};
 
-/// Relative pivot threshold of the Cholesky factorization of `Σ(ω)`: a pivot
-/// `≤ 1e-12·max_a Σ(ω)_aa` means `Σ(ω)` is singular to working precision.
+/// Pivot threshold of the Cholesky factorization of the equilibrated `Σ(ω)` (unit diagonal):
+/// a pivot `≤ 1e-12` means `Σ(ω)` is singular to working precision.
 const CHOLESKY_PIVOT_REL: f64 = 1e-12;
 
+/// Digits the block sum may lose before `Σ(ω)` is re-formed from the per-episode vectors:
+/// when `(Σ_r ω_r √(Σ_rr)_pp)² > 1e4·Σ(ω)_pp` for some `p`, rounding in the sum of
+/// `ω_rω_sΣ_rs` is amplified more than `1e4` times.
+const CANCELLATION_LIMIT: f64 = 1e4;
+
+/// Centred per-episode vectors `X` (`N × dk`) of a factored covariance
+/// `Σ(ω) = a·X(ω)ᵀX(ω) + b‖ω‖²I`, `X(ω) = Σ_r ω_r X_r`.
+#[derive(Debug, Clone)]
+struct Factor {
+    x: Mat<f64>,
+    a: f64,
+    b: f64,
+}
+
 /// The Σ-GIRL objective of one agent on a set of kept features: `D̂` (`d × k`) and the
-/// covariance blocks `Σ_rs` of `vec(D̂)` (`dk × dk`), with an optional relative ridge
-/// `Σ̃(ω) = Σ(ω) + κ·(tr Σ(ω)/d)·I` (homogeneous of degree 2 like `Σ(ω)`, so `T` stays
-/// scale-invariant).
+/// covariance of `vec(D̂)`, with an optional relative ridge `κ`.
+///
+/// `Σ(ω)` is formed from the blocks (`O(k²d²)`), and re-formed from the per-episode vectors
+/// (`O(Nd²)`, no cancellation) when the covariance has a factored form (sample, Ledoit–Wolf) and
+/// the block sum cancels by more than a factor `1e4` (features that nearly cancel episode by
+/// episode); then it is equilibrated, `Σ̃ = SΣS` with `S = diag(Σ(ω))^{−1/2}` (`T` is
+/// invariant under any change of parameter basis, so this changes nothing but the conditioning),
+/// and the ridge is `κ` on the unit diagonal of `Σ̃`, i.e. `Σ(ω) + κ·Diag(Σ(ω))` (homogeneous of
+/// degree 2 like `Σ(ω)`, so `T` stays scale-invariant).
 #[derive(Debug, Clone)]
 pub struct SigmaObjective {
     d: usize,
     k: usize,
     jacobian: Mat<f64>,
     blocks: Mat<f64>,
-    /// `tr Σ_rs`, `k × k`.
-    traces: Mat<f64>,
+    /// `√(Σ_rr)_pp` at index `r·d + p`.
+    block_sd: Vec<f64>,
+    factor: Option<Factor>,
+    cancellation_limit: f64,
     ridge: f64,
 }
 
 /// Reusable buffers of one evaluation.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub(crate) struct Scratch {
     sigma: Vec<f64>,
     g: Vec<f64>,
     z: Vec<f64>,
+    scale: Vec<f64>,
     wz: Vec<f64>,
     y: Vec<f64>,
+    xw: Mat<f64>,
+    gram: Mat<f64>,
+    u: Vec<f64>,
+}
+
+impl Default for Scratch {
+    fn default() -> Self {
+        Self {
+            sigma: Vec::new(),
+            g: Vec::new(),
+            z: Vec::new(),
+            scale: Vec::new(),
+            wz: Vec::new(),
+            y: Vec::new(),
+            xw: Mat::zeros(0, 0),
+            gram: Mat::zeros(0, 0),
+            u: Vec::new(),
+        }
+    }
 }
 
 impl SigmaObjective {
     /// The objective on the features `kept` (original indices) of `jacobian` (`d × q`), with the
-    /// matching blocks of `covariance`, and relative ridge `ridge ≥ 0`.
+    /// matching part of `covariance`, and relative ridge `ridge ≥ 0`.
     ///
     /// Errors: dimensions disagreeing ([`SolveError::FeatureCountMismatch`]), non-finite
     /// Jacobian, an index of `kept` out of range or `kept` empty
@@ -94,19 +136,26 @@ impl SigmaObjective {
         }
         let k = kept.len();
         let jac = Mat::from_fn(d, k, |p, a| jacobian[(p, kept[a])]);
+        let column = |j: usize| kept[j / d] * d + j % d;
+        let factor = covariance.factor().map(|f| {
+            let x = f.centred();
+            Factor {
+                x: Mat::from_fn(x.nrows(), d * k, |i, j| x[(i, column(j))]),
+                a: f.scale(),
+                b: f.identity(),
+            }
+        });
         let full = covariance.matrix();
-        let blocks = Mat::from_fn(d * k, d * k, |i, j| {
-            full[(kept[i / d] * d + i % d, kept[j / d] * d + j % d)]
-        });
-        let traces = Mat::from_fn(k, k, |a, b| {
-            (0..d).map(|p| blocks[(a * d + p, b * d + p)]).sum()
-        });
+        let blocks = Mat::from_fn(d * k, d * k, |i, j| full[(column(i), column(j))]);
+        let block_sd = (0..d * k).map(|j| blocks[(j, j)].max(0.0).sqrt()).collect();
         Ok(Self {
             d,
             k,
             jacobian: jac,
             blocks,
-            traces,
+            block_sd,
+            factor,
+            cancellation_limit: CANCELLATION_LIMIT,
             ridge,
         })
     }
@@ -129,14 +178,24 @@ impl SigmaObjective {
         }
     }
 
-    /// `T(ω)` (any `ω ≥ 0`, `ω ≠ 0`, length `k`), or `None` when `Σ̃(ω)` is not positive definite.
+    /// A copy that always forms `Σ(ω)` from the per-episode vectors when it can (tests).
+    #[cfg(test)]
+    fn always_factored(&self) -> Self {
+        Self {
+            cancellation_limit: 0.0,
+            ..self.clone()
+        }
+    }
+
+    /// `T(ω)` (any `ω ≥ 0`, `ω ≠ 0`, length `k`), or `None` when `Σ(ω)` (with the ridge) is not
+    /// positive definite.
     pub fn value(&self, w: &[f64]) -> Option<f64> {
         self.eval(w, None, &mut Scratch::default())
     }
 
-    /// `T(ω)` and its gradient
-    /// `∂T/∂ω_r = 2 D_rᵀz − 2 Σ_s ω_s zᵀΣ_rs z − (2κ/d)(Σ_s ω_s tr Σ_rs)‖z‖²`, `z = Σ̃(ω)⁻¹D̂ω`,
-    /// or `None` when `Σ̃(ω)` is not positive definite.
+    /// `T(ω)` and its gradient `∂T/∂ω_r = 2 D_rᵀz − zᵀ(∂Σ̂/∂ω_r)z`, `z = Σ̂(ω)⁻¹D̂ω`,
+    /// `Σ̂ = Σ + κ·Diag(Σ)`, `∂Σ/∂ω_r = Σ_s ω_s (Σ_rs + Σ_sr)`; `None` when `Σ̂(ω)` is not
+    /// positive definite.
     pub fn value_and_gradient(&self, w: &[f64]) -> Option<(f64, Vec<f64>)> {
         let mut grad = vec![0.0; self.k];
         let f = self.eval(w, Some(&mut grad), &mut Scratch::default())?;
@@ -146,24 +205,26 @@ impl SigmaObjective {
     pub(crate) fn eval(&self, w: &[f64], grad: Option<&mut [f64]>, s: &mut Scratch) -> Option<f64> {
         let (d, k) = (self.d, self.k);
         debug_assert_eq!(w.len(), k);
-        s.sigma.clear();
-        s.sigma.resize(d * d, 0.0);
         s.g.clear();
         s.g.resize(d, 0.0);
         for (a, &wa) in w.iter().enumerate() {
-            if wa == 0.0 {
-                continue;
+            if wa != 0.0 {
+                for p in 0..d {
+                    s.g[p] += wa * self.jacobian[(p, a)];
+                }
             }
-            for p in 0..d {
-                s.g[p] += wa * self.jacobian[(p, a)];
-            }
+        }
+        s.sigma.clear();
+        s.sigma.resize(d * d, 0.0);
+        let blocks = &self.blocks;
+        for (a, &wa) in w.iter().enumerate() {
             for (b, &wb) in w.iter().enumerate() {
                 let c = wa * wb;
                 if c == 0.0 {
                     continue;
                 }
                 for col in 0..d {
-                    let src = self.blocks.col(b * d + col);
+                    let src = blocks.col(b * d + col);
                     let dst = &mut s.sigma[col * d..(col + 1) * d];
                     for (row, x) in dst.iter_mut().enumerate() {
                         *x += c * src[a * d + row];
@@ -171,76 +232,171 @@ impl SigmaObjective {
                 }
             }
         }
-        let trace: f64 = (0..d).map(|p| s.sigma[p * d + p]).sum();
-        let shift = self.ridge * trace / d as f64;
-        if shift > 0.0 {
-            for p in 0..d {
-                s.sigma[p * d + p] += shift;
+        let cancels = (0..d).any(|p| {
+            let bound: f64 = (0..k).map(|r| w[r].abs() * self.block_sd[r * d + p]).sum();
+            !(bound * bound <= self.cancellation_limit * s.sigma[p * d + p])
+        });
+        let factor = self.factor.as_ref().filter(|_| cancels);
+        if let Some(Factor { x, a, b }) = factor {
+            let n = x.nrows();
+            if s.xw.nrows() != n || s.xw.ncols() != d {
+                s.xw = Mat::zeros(n, d);
+                s.gram = Mat::zeros(d, d);
             }
+            s.xw.fill(0.0);
+            for (r, &wr) in w.iter().enumerate() {
+                if wr == 0.0 {
+                    continue;
+                }
+                for p in 0..d {
+                    let src = x.col(r * d + p);
+                    let dst = s.xw.col_mut(p);
+                    for (o, &v) in dst.iter_mut().zip(src.iter()) {
+                        *o += wr * v;
+                    }
+                }
+            }
+            faer::linalg::matmul::matmul(
+                s.gram.as_mut(),
+                faer::Accum::Replace,
+                s.xw.transpose(),
+                s.xw.as_ref(),
+                *a,
+                faer::Par::Seq,
+            );
+            let ww: f64 = w.iter().map(|v| v * v).sum();
+            for col in 0..d {
+                for row in 0..d {
+                    s.sigma[col * d + row] = s.gram[(row, col)];
+                }
+                s.sigma[col * d + col] += b * ww;
+            }
+        }
+        // Equilibrate: Σ̃ = SΣS, S = diag(Σ)^{-1/2}; ridge κ on the unit diagonal.
+        s.scale.clear();
+        for p in 0..d {
+            let v = s.sigma[p * d + p];
+            if !(v > 0.0 && v.is_finite()) {
+                return None;
+            }
+            s.scale.push(1.0 / v.sqrt());
+        }
+        for col in 0..d {
+            for row in 0..d {
+                s.sigma[col * d + row] *= s.scale[row] * s.scale[col];
+            }
+            s.sigma[col * d + col] = 1.0 + self.ridge;
         }
         cholesky_in_place(&mut s.sigma, d)?;
         s.z.clear();
-        s.z.extend_from_slice(&s.g);
+        s.z.extend(s.g.iter().zip(&s.scale).map(|(g, sc)| g * sc));
         cholesky_solve(&s.sigma, d, &mut s.z);
-        let f: f64 = s.g.iter().zip(&s.z).map(|(a, b)| a * b).sum();
+        let f: f64 =
+            s.g.iter()
+                .zip(&s.scale)
+                .zip(&s.z)
+                .map(|((g, sc), z)| g * sc * z)
+                .sum();
         if !f.is_finite() {
             return None;
         }
-        if let Some(grad) = grad {
-            // y = M (ω ⊗ z): y[r·d + p] = Σ_s ω_s (Σ_rs z)_p.
-            s.wz.clear();
-            s.wz.resize(d * k, 0.0);
-            for (b, &wb) in w.iter().enumerate() {
-                for p in 0..d {
-                    s.wz[b * d + p] = wb * s.z[p];
+        let Some(grad) = grad else {
+            return Some(f);
+        };
+        // z = S z̃ = Σ̂⁻¹ g.
+        for (z, sc) in s.z.iter_mut().zip(&s.scale) {
+            *z *= sc;
+        }
+        let kappa = self.ridge;
+        match factor {
+            None => {
+                // y = M (ω ⊗ z): y[r·d + p] = Σ_s ω_s (Σ_rs z)_p.
+                s.wz.clear();
+                s.wz.resize(d * k, 0.0);
+                for (b, &wb) in w.iter().enumerate() {
+                    for p in 0..d {
+                        s.wz[b * d + p] = wb * s.z[p];
+                    }
+                }
+                s.y.clear();
+                s.y.resize(d * k, 0.0);
+                for j in 0..d * k {
+                    let c = s.wz[j];
+                    if c == 0.0 {
+                        continue;
+                    }
+                    for (yi, &m) in s.y.iter_mut().zip(blocks.col(j).iter()) {
+                        *yi += c * m;
+                    }
+                }
+                for (r, gr) in grad.iter_mut().enumerate() {
+                    let mut dz = 0.0;
+                    let mut quad = 0.0;
+                    let mut diag = 0.0;
+                    for p in 0..d {
+                        dz += self.jacobian[(p, r)] * s.z[p];
+                        quad += s.z[p] * s.y[r * d + p];
+                        if kappa > 0.0 {
+                            // (∂Σ/∂ω_r)_pp = 2 Σ_s ω_s (Σ_rs)_pp
+                            let dpp: f64 =
+                                (0..k).map(|b| w[b] * blocks[(r * d + p, b * d + p)]).sum();
+                            diag += s.z[p] * s.z[p] * dpp;
+                        }
+                    }
+                    *gr = 2.0 * dz - 2.0 * quad - 2.0 * kappa * diag;
                 }
             }
-            s.y.clear();
-            s.y.resize(d * k, 0.0);
-            for j in 0..d * k {
-                let c = s.wz[j];
-                if c == 0.0 {
-                    continue;
-                }
-                let col = self.blocks.col(j);
-                for (yi, &m) in s.y.iter_mut().zip(col.iter()) {
-                    *yi += c * m;
-                }
-            }
-            let zz: f64 = s.z.iter().map(|v| v * v).sum();
-            for (r, gr) in grad.iter_mut().enumerate() {
-                let mut dz = 0.0;
-                let mut zsz = 0.0;
+            Some(Factor { x, a, b }) => {
+                let n = x.nrows();
+                // u = X(ω) z
+                s.u.clear();
+                s.u.resize(n, 0.0);
                 for p in 0..d {
-                    dz += self.jacobian[(p, r)] * s.z[p];
-                    zsz += s.z[p] * s.y[r * d + p];
+                    let zp = s.z[p];
+                    for (ui, &v) in s.u.iter_mut().zip(s.xw.col(p).iter()) {
+                        *ui += zp * v;
+                    }
                 }
-                let mut ridge_term = 0.0;
-                if self.ridge > 0.0 {
-                    let tr: f64 = (0..k).map(|b| w[b] * self.traces[(r, b)]).sum();
-                    ridge_term = 2.0 * self.ridge / d as f64 * tr * zz;
+                let zz: f64 = s.z.iter().map(|v| v * v).sum();
+                for (r, gr) in grad.iter_mut().enumerate() {
+                    let mut dz = 0.0;
+                    let mut quad = 0.0; // (X_r z)·u
+                    let mut diag = 0.0;
+                    for p in 0..d {
+                        dz += self.jacobian[(p, r)] * s.z[p];
+                        let xr = x.col(r * d + p);
+                        let mut dot_u = 0.0;
+                        for (&v, &ui) in xr.iter().zip(&s.u) {
+                            dot_u += v * ui;
+                        }
+                        quad += s.z[p] * dot_u;
+                        if kappa > 0.0 {
+                            let mut dot_w = 0.0;
+                            for (&v, &xw) in xr.iter().zip(s.xw.col(p).iter()) {
+                                dot_w += v * xw;
+                            }
+                            // (∂Σ/∂ω_r)_pp = 2a (X_r)_{·p}·X(ω)_{·p} + 2bω_r
+                            diag += s.z[p] * s.z[p] * (a * dot_w + b * w[r]);
+                        }
+                    }
+                    *gr = 2.0 * dz - 2.0 * (a * quad + b * w[r] * zz) - 2.0 * kappa * diag;
                 }
-                *gr = 2.0 * dz - 2.0 * zsz - ridge_term;
             }
         }
         Some(f)
     }
 }
 
-/// In-place Cholesky `A = LLᵀ` of a column-major `n × n` matrix (lower triangle used and
-/// overwritten by `L`); `None` when a pivot is `≤ CHOLESKY_PIVOT_REL·max diag` or not finite.
+/// In-place Cholesky `A = LLᵀ` of a column-major `n × n` matrix with unit-scale diagonal (lower
+/// triangle used and overwritten by `L`); `None` when a pivot is `≤ CHOLESKY_PIVOT_REL` or not
+/// finite.
 fn cholesky_in_place(a: &mut [f64], n: usize) -> Option<()> {
-    let max_diag = (0..n).map(|i| a[i * n + i]).fold(0.0f64, f64::max);
-    if !(max_diag > 0.0 && max_diag.is_finite()) {
-        return None;
-    }
-    let tol = CHOLESKY_PIVOT_REL * max_diag;
     for j in 0..n {
         let mut pivot = a[j * n + j];
         for m in 0..j {
             pivot -= a[m * n + j] * a[m * n + j];
         }
-        if !(pivot > tol) {
+        if !(pivot > CHOLESKY_PIVOT_REL) {
             return None;
         }
         let ljj = pivot.sqrt();
@@ -511,7 +667,7 @@ where
 ///
 /// Singular `Σ(ω)`: the search first runs without regularization; if `Σ(ω)` is not positive
 /// definite at any point it is rerun from scratch with the ridge
-/// `Σ(ω) + κ·(tr Σ(ω)/d)·I` (`κ = ridge`, default `1e-8`), a warning is added and the test is
+/// `Σ(ω) + κ·Diag(Σ(ω))` (`κ = ridge`, default `1e-8`), a warning is added and the test is
 /// flagged not applicable.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SigmaGirl {
@@ -659,7 +815,7 @@ impl SigmaGirl {
             ridge = self.ridge;
             warnings.push(format!(
                 "Σ(ω) is singular for some ω on the simplex: the search was rerun with the ridge \
-                 Σ(ω) + {ridge:e}·(tr Σ(ω)/d)·I"
+                 Σ(ω) + {ridge:e}·Diag(Σ(ω))"
             ));
             runs = self.run_starts(&objective.with_ridge(ridge), &starts);
         }
@@ -862,6 +1018,95 @@ mod tests {
             let scale: f64 = g.iter().map(|v| v.abs()).sum();
             assert!(euler.abs() < 1e-10 * scale, "ωᵀ∇T = {euler}");
         }
+    }
+
+    fn samples(n: usize, d: usize, q: usize, seed: u64) -> GradientSamples {
+        GradientSamples::from_ndq(n, d, q, lcg(n * d * q, seed)).unwrap()
+    }
+
+    /// The factored form (per-episode vectors) and the blocks give the same objective, and the
+    /// factored gradient matches central differences, with and without ridge, for the sample
+    /// and Ledoit–Wolf covariances.
+    #[test]
+    fn factored_objective_matches_blocks_and_finite_differences() {
+        let (n, d, q) = (40, 4, 3);
+        let s = samples(n, d, q, 17);
+        let mean = s.mean();
+        for est in [CovarianceEstimator::Sample, CovarianceEstimator::LedoitWolf] {
+            let cov = s.covariance(est).unwrap();
+            assert!(cov.factor().is_some());
+            let blocks =
+                JacobianCovariance::from_matrix(cov.matrix().to_owned(), d, q, n, None, vec![])
+                    .unwrap();
+            for ridge in [0.0, 1e-2] {
+                let f = SigmaObjective::new(mean.as_ref(), &cov, &[0, 1, 2], ridge)
+                    .unwrap()
+                    .always_factored();
+                let b = SigmaObjective::new(mean.as_ref(), &blocks, &[0, 1, 2], ridge).unwrap();
+                let w = [0.2, 0.5, 0.3];
+                let (vf, gf) = f.value_and_gradient(&w).unwrap();
+                let (vb, gb) = b.value_and_gradient(&w).unwrap();
+                assert!((vf - vb).abs() < 1e-10 * vb, "{est} {ridge}: {vf} vs {vb}");
+                if ridge == 0.0 {
+                    assert!((vf - direct(&mean, &cov, &w)).abs() < 1e-10 * vf);
+                }
+                for r in 0..q {
+                    assert!((gf[r] - gb[r]).abs() < 1e-8 * (1.0 + gb[r].abs()));
+                    let h = 1e-6;
+                    let (mut wp, mut wm) = (w, w);
+                    wp[r] += h;
+                    wm[r] -= h;
+                    let fd = (f.value(&wp).unwrap() - f.value(&wm).unwrap()) / (2.0 * h);
+                    assert!(
+                        (fd - gf[r]).abs() < 1e-6 * (1.0 + gf[r].abs()) * vf.max(1.0),
+                        "{est} ridge {ridge} r {r}: fd {fd} vs {}",
+                        gf[r]
+                    );
+                }
+            }
+        }
+    }
+
+    /// Two features that cancel episode by episode up to 1e-7 (as two agents' features do in
+    /// real gridworld data): summing the blocks `ω_rω_sΣ_rs` loses about 14 digits at
+    /// `ω = (½, ½, 0)`, the factored form does not. The truth is computed by forming
+    /// `c_iω` first, straight from the samples.
+    #[test]
+    fn nearly_cancelling_features_are_evaluated_accurately() {
+        let (n, d) = (60, 3);
+        let base = lcg(n * d * 2, 5);
+        let small = lcg(n * d, 6);
+        let mut v = Vec::new();
+        for i in 0..n {
+            for p in 0..d {
+                let c0 = base[(i * d + p) * 2];
+                v.extend([c0, -c0 + 1e-7 * small[i * d + p], base[(i * d + p) * 2 + 1]]);
+            }
+        }
+        let s = GradientSamples::from_ndq(n, d, 3, v).unwrap();
+        let cov = s.covariance(CovarianceEstimator::Sample).unwrap();
+        let obj = SigmaObjective::new(s.mean().as_ref(), &cov, &[0, 1, 2], 0.0).unwrap();
+        let w = [0.5, 0.5, 0.0];
+        let cw: Vec<Vec<f64>> = (0..n)
+            .map(|i| {
+                (0..d)
+                    .map(|p| 0.5 * s.get(i, p, 0) + 0.5 * s.get(i, p, 1))
+                    .collect()
+            })
+            .collect();
+        let mean: Vec<f64> = (0..d)
+            .map(|p| cw.iter().map(|c| c[p]).sum::<f64>() / n as f64)
+            .collect();
+        let sigma = Mat::from_fn(d, d, |a, b| {
+            cw.iter()
+                .map(|c| (c[a] - mean[a]) * (c[b] - mean[b]))
+                .sum::<f64>()
+                / ((n - 1) * n) as f64
+        });
+        let g = Mat::from_fn(d, 1, |p, _| mean[p]);
+        let truth = (g.transpose() * sigma.partial_piv_lu().solve(&g))[(0, 0)];
+        let got = obj.value(&w).unwrap();
+        assert!((got - truth).abs() < 1e-6 * truth, "{got} vs {truth}");
     }
 
     /// Every block `Σ_rs = I`: `Σ(ω) = (1ᵀω)² I`, which is `I` on the simplex, so
