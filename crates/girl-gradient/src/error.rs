@@ -111,6 +111,13 @@ pub enum GradientError {
     /// A covariance matrix given to `JacobianCovariance::from_matrix` is not a covariance.
     #[error("invalid covariance of vec(D): {0}")]
     InvalidCovariance(String),
+    /// Per-episode gradient samples were asked of an estimator that has none (eNAC is one
+    /// least-squares fit over all episodes).
+    #[error(
+        "the {0} estimator has no per-episode gradient contributions (it is a least-squares fit \
+         over all episodes); use r, rb, g or gb"
+    )]
+    NoGradientSamples(Estimator),
     /// A dense linear-algebra routine (the eNAC SVD) did not converge.
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),

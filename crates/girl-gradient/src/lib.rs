@@ -137,6 +137,62 @@ where
     Workspace::new().estimate(estimator, data, policy, gamma, &DatasetFeatures::of(data))
 }
 
+/// What [`Workspace::estimate_with`] computes beyond [`estimate`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EstimateOptions {
+    /// The full `dq × dq` covariance of `vec(D̂)` by this estimator; `None` (the default): not
+    /// computed.
+    pub full_covariance: Option<CovarianceEstimator>,
+}
+
+/// The result of [`Workspace::estimate_with`] / [`estimate_with_options`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimateWithCovariance {
+    /// As from [`estimate`].
+    pub estimate: GradientEstimate,
+    /// The covariance of `vec(D̂)` when [`EstimateOptions::full_covariance`] asked for it and it
+    /// is defined (`N ≥ 2`; for eNAC `N > rank Ψ`), else `None`.
+    pub covariance: Option<JacobianCovariance>,
+}
+
+/// [`estimate`] with options, e.g. the full covariance of `vec(D̂)`
+/// ([`Workspace::estimate_with`] gives the formulas).
+pub fn estimate_with_options<P>(
+    estimator: Estimator,
+    data: &Dataset,
+    policy: &P,
+    gamma: f64,
+    options: EstimateOptions,
+) -> Result<EstimateWithCovariance>
+where
+    P: DifferentiablePolicy + ?Sized,
+{
+    Workspace::new().estimate_with(
+        estimator,
+        data,
+        policy,
+        gamma,
+        &DatasetFeatures::of(data),
+        options,
+    )
+}
+
+/// The per-episode contributions `c_i ∈ R^{d×q}` of R, RB, G or GB (`docs/method.md` §3.7,
+/// baselines at their full-sample values), whose mean is [`estimate`]'s `D`, as
+/// [`GradientSamples`] (sigma-girl's `N × d × q` layout), from the same one-pass kernels.
+/// eNAC has none ([`GradientError::NoGradientSamples`]); other errors as [`jacobian`].
+pub fn gradient_samples<P>(
+    estimator: Estimator,
+    data: &Dataset,
+    policy: &P,
+    gamma: f64,
+) -> Result<GradientSamples>
+where
+    P: DifferentiablePolicy + ?Sized,
+{
+    Workspace::new().gradient_samples(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+}
+
 /// [`jacobian`] with an explicit reward source: `q = rewards.dim()` columns, column `r` the
 /// gradient for the per-step reward `rewards(·)[r]`. A non-finite reward is a
 /// [`GradientError::NonFinite`].

@@ -22,7 +22,10 @@ use girl_policy::DifferentiablePolicy;
 use rayon::prelude::*;
 
 use crate::enac::{ENAC_RELATIVE_TOLERANCE, EnacSolver};
-use crate::{Estimator, GradientError, GradientEstimate, Quantity, Result, StepRewards};
+use crate::{
+    CovarianceEstimator, EstimateOptions, EstimateWithCovariance, Estimator, GradientError,
+    GradientEstimate, GradientSamples, JacobianCovariance, Quantity, Result, StepRewards,
+};
 
 /// Episodes per chunk of the chunked reduction. A constant, so that the summation order, hence
 /// every bit of the result, does not depend on the number of threads.
@@ -580,19 +583,107 @@ impl Workspace {
         P: DifferentiablePolicy + ?Sized,
         W: StepRewards + ?Sized,
     {
+        let options = EstimateOptions::default();
+        Ok(self
+            .estimate_with(estimator, data, policy, gamma, rewards, options)?
+            .estimate)
+    }
+
+    /// [`Workspace::estimate`] plus, when `options.full_covariance` asks for it, the full
+    /// `dq × dq` covariance of `vec(D̂)` ([`JacobianCovariance`]; not computed otherwise).
+    ///
+    /// R, RB, G, GB: [`GradientSamples::covariance`] of the per-episode contributions
+    /// (baselines at their full-sample values) by the chosen [`CovarianceEstimator`].
+    /// eNAC: the least-squares covariance, block `(r, s)` = `σ̂_rs (ΨᵀΨ)⁺` restricted to the
+    /// first `d` coordinates with `σ̂_rs = Σ_i e_{i,r} e_{i,s} / (N − rank Ψ)` (residuals
+    /// `e`), whatever estimator is asked for (a warning says so unless it is `Sample`); `None`
+    /// when `N ≤ rank Ψ`. `None` also for `N = 1`.
+    pub fn estimate_with<P, W>(
+        &mut self,
+        estimator: Estimator,
+        data: &Dataset,
+        policy: &P,
+        gamma: f64,
+        rewards: &W,
+        options: EstimateOptions,
+    ) -> Result<EstimateWithCovariance>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        W: StepRewards + ?Sized,
+    {
         let dims = validate(estimator, data, policy, gamma, rewards)?;
         self.prepare(data, gamma);
         let (ctx, mut b) = self.split(data, policy, rewards, dims);
         let plan = Plan::new(data, dims);
-        match estimator {
-            Estimator::Reinforce => reinforce_contributions(&ctx, plan, &mut b),
-            Estimator::ReinforceBaseline => reinforce_baseline(&ctx, plan, &mut b, true)?,
-            Estimator::Gpomdp => gpomdp_contributions(&ctx, plan, &mut b),
-            Estimator::GpomdpBaseline => gpomdp_baseline_contributions(&ctx, plan, &mut b)?,
-            Estimator::Enac => return enac_estimate(&ctx, plan, &mut b),
+        if estimator == Estimator::Enac {
+            return enac_estimate(&ctx, plan, &mut b, options.full_covariance);
         }
-        summarize_contributions(&ctx, plan, &mut b, estimator)
+        contributions(&ctx, plan, &mut b, estimator)?;
+        let estimate = summarize_contributions(&ctx, plan, &mut b, estimator)?;
+        let covariance = match options.full_covariance {
+            Some(how) if dims.n >= 2 => Some(samples_of(&b, dims)?.covariance(how)?),
+            _ => None,
+        };
+        Ok(EstimateWithCovariance {
+            estimate,
+            covariance,
+        })
     }
+
+    /// The per-episode contributions `c_i` of R, RB, G or GB (baselines at their full-sample
+    /// values, `docs/method.md` §3.7), whose mean is the estimate; see
+    /// [`gradient_samples`](crate::gradient_samples).
+    pub fn gradient_samples<P, W>(
+        &mut self,
+        estimator: Estimator,
+        data: &Dataset,
+        policy: &P,
+        gamma: f64,
+        rewards: &W,
+    ) -> Result<GradientSamples>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        W: StepRewards + ?Sized,
+    {
+        let dims = validate(estimator, data, policy, gamma, rewards)?;
+        if estimator == Estimator::Enac {
+            return Err(GradientError::NoGradientSamples(estimator));
+        }
+        self.prepare(data, gamma);
+        let (ctx, mut b) = self.split(data, policy, rewards, dims);
+        let plan = Plan::new(data, dims);
+        contributions(&ctx, plan, &mut b, estimator)?;
+        if !all_finite(b.contrib) {
+            return Err(locate_non_finite(&ctx));
+        }
+        samples_of(&b, dims)
+    }
+}
+
+/// The per-episode contributions of R, RB, G or GB into `contrib`.
+fn contributions<P, W>(
+    ctx: &Ctx<'_, P, W>,
+    plan: Plan,
+    b: &mut Buffers<'_>,
+    estimator: Estimator,
+) -> Result<()>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    match estimator {
+        Estimator::Reinforce => reinforce_contributions(ctx, plan, b),
+        Estimator::ReinforceBaseline => reinforce_baseline(ctx, plan, b, true)?,
+        Estimator::Gpomdp => gpomdp_contributions(ctx, plan, b),
+        Estimator::GpomdpBaseline => gpomdp_baseline_contributions(ctx, plan, b)?,
+        Estimator::Enac => return Err(GradientError::NoGradientSamples(estimator)),
+    }
+    Ok(())
+}
+
+/// `contrib` (`[i][p][r]`, C order) as [`GradientSamples`].
+fn samples_of(b: &Buffers<'_>, dims: Dims) -> Result<GradientSamples> {
+    GradientSamples::from_ndq(dims.n, dims.d, dims.q, b.contrib.clone())
 }
 
 /// R fast path: chunk partials `Σ_i S⁽ⁱ⁾ R_iᵀ` (row-major), then `acc = Σ / N`.
@@ -1204,7 +1295,8 @@ fn enac_estimate<P, W>(
     ctx: &Ctx<'_, P, W>,
     plan: Plan,
     b: &mut Buffers<'_>,
-) -> Result<GradientEstimate>
+    full_covariance: Option<CovarianceEstimator>,
+) -> Result<EstimateWithCovariance>
 where
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
@@ -1222,6 +1314,7 @@ where
              pseudo-inverse was used"
         ));
     }
+    let mut full = None;
     let (stderr, covariance) = if n <= rank {
         warnings.push(format!(
             "eNAC: {n} episode(s) for a design of rank {rank}: the residual variance and the \
@@ -1229,19 +1322,40 @@ where
         ));
         (None, None)
     } else {
-        // σ̂_r² = RSS_r / (N − rank), residuals from the kept ψ_i and R_i.
+        // Residual cross-products Σ_i e_{i,r} e_{i,s} from the kept ψ_i and R_i; the diagonal
+        // is RSS_r, and σ̂_rs = (·) / (N − rank).
         let x = &*b.baseline;
-        let mut rss = vec![0.0; q];
+        let mut cross = vec![0.0; q * q];
+        let mut e = vec![0.0; q];
         for slot in b.per_episode.chunks_exact(k + q) {
             let (psi, ret) = slot.split_at(k);
             for r in 0..q {
                 let fit: f64 = (0..k).map(|a| psi[a] * x[a * q + r]).sum();
-                let e = ret[r] - fit;
-                rss[r] += e * e;
+                e[r] = ret[r] - fit;
             }
+            add_outer(&mut cross, &e, &e);
         }
+        let rss: Vec<f64> = (0..q).map(|r| cross[r * q + r]).collect();
         let dof = (n - rank) as f64;
         let g = &b.enac.ginv;
+        if let Some(how) = full_covariance {
+            let dq = d * q;
+            let matrix = Mat::from_fn(dq, dq, |i, j| {
+                let (r, a, s, c) = (i / d, i % d, j / d, j % d);
+                cross[r * q + s] / dof * g[a * k + c]
+            });
+            let mut notes = Vec::new();
+            if how != CovarianceEstimator::Sample {
+                notes.push(format!(
+                    "eNAC: the least-squares covariance is used; the {} estimator applies to \
+                     per-episode samples, which eNAC does not have",
+                    how.name()
+                ));
+            }
+            full = Some(JacobianCovariance::from_matrix(
+                matrix, d, q, n, None, notes,
+            )?);
+        }
         let stderr = Mat::from_fn(d, q, |p, r| (rss[r] / dof * g[p * k + p]).max(0.0).sqrt());
         let covariance = (0..q)
             .map(|r| {
@@ -1251,13 +1365,16 @@ where
             .collect();
         (Some(stderr), Some(covariance))
     };
-    Ok(GradientEstimate {
-        jacobian,
-        stderr,
-        covariance,
-        n_episodes: n,
-        estimator: Estimator::Enac,
-        warnings,
+    Ok(EstimateWithCovariance {
+        estimate: GradientEstimate {
+            jacobian,
+            stderr,
+            covariance,
+            n_episodes: n,
+            estimator: Estimator::Enac,
+            warnings,
+        },
+        covariance: full,
     })
 }
 

@@ -954,3 +954,130 @@ fn estimates_inside_a_busy_pool_equal_the_sequential_ones() {
     });
     assert_eq!(got, expected);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Per-episode samples and the full covariance of vec(D).
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn gradient_samples_and_full_covariance_match_the_textbook() {
+    use girl_gradient::{
+        CovarianceEstimator, EstimateOptions, estimate_with_options, gradient_samples,
+    };
+    let (data, policy) = random_problem(17, 2, 2, 3, 30, 8, false);
+    let gamma = 0.93;
+    let options = EstimateOptions {
+        full_covariance: Some(CovarianceEstimator::Sample),
+    };
+    for estimator in Estimator::ALL {
+        if estimator == Estimator::Enac {
+            continue;
+        }
+        let c = textbook_contributions(estimator, &data, &policy, gamma);
+        let (n, d, q) = (c.len(), policy.n_params(), data.feature_dim());
+        let nf = n as f64;
+        let samples = gradient_samples(estimator, &data, &policy, gamma).unwrap();
+        assert_eq!(
+            (
+                samples.n_samples(),
+                samples.n_params(),
+                samples.n_features()
+            ),
+            (n, d, q)
+        );
+        let scale = c
+            .iter()
+            .flatten()
+            .flatten()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        for i in 0..n {
+            for p in 0..d {
+                for r in 0..q {
+                    assert!((samples.get(i, p, r) - c[i][p][r]).abs() <= 1e-12 * scale);
+                }
+            }
+        }
+        let out = estimate_with_options(estimator, &data, &policy, gamma, options).unwrap();
+        let full = out.covariance.expect("asked for");
+        let per_column = out.estimate.covariance.as_ref().unwrap();
+        let mean = |p: usize, r: usize| c.iter().map(|ci| ci[p][r]).sum::<f64>() / nf;
+        for r in 0..q {
+            for s in 0..q {
+                let expected = Mat::from_fn(d, d, |a, b| {
+                    c.iter()
+                        .map(|ci| (ci[a][r] - mean(a, r)) * (ci[b][s] - mean(b, s)))
+                        .sum::<f64>()
+                        / ((nf - 1.0) * nf)
+                });
+                let block = full.block(r, s).to_owned();
+                assert_close(&block, &expected, 1e-10, 1e-14, "full covariance block");
+                if r == s {
+                    let diag = Mat::from_fn(d, d, |a, b| per_column[r][(a, b)] / nf);
+                    assert_close(
+                        &block,
+                        &diag,
+                        1e-10,
+                        1e-14,
+                        "diagonal block vs per-column / N",
+                    );
+                }
+            }
+        }
+        let plain =
+            estimate_with_options(estimator, &data, &policy, gamma, EstimateOptions::default())
+                .unwrap();
+        assert!(plain.covariance.is_none());
+        assert_eq!(plain.estimate, out.estimate);
+    }
+    assert!(matches!(
+        gradient_samples(Estimator::Enac, &data, &policy, gamma),
+        Err(GradientError::NoGradientSamples(Estimator::Enac))
+    ));
+}
+
+#[test]
+fn enac_full_covariance_matches_least_squares() {
+    use girl_gradient::{CovarianceEstimator, EstimateOptions, estimate_with_options};
+    let (data, policy) = random_problem(19, 2, 2, 3, 50, 6, false);
+    let gamma = 0.9;
+    let (psi, ret) = enac_design(&data, &policy, gamma);
+    let (n, k) = (psi.nrows(), psi.ncols());
+    let (d, q) = (k - 1, ret.ncols());
+    let x = psi.qr().solve_lstsq(&ret);
+    let resid = &ret - &psi * &x;
+    let inv = (psi.transpose() * &psi)
+        .llt(faer::Side::Lower)
+        .unwrap()
+        .inverse();
+    let out = estimate_with_options(
+        Estimator::Enac,
+        &data,
+        &policy,
+        gamma,
+        EstimateOptions {
+            full_covariance: Some(CovarianceEstimator::Sample),
+        },
+    )
+    .unwrap();
+    let full = out.covariance.unwrap();
+    let per_column = out.estimate.covariance.unwrap();
+    for r in 0..q {
+        for s in 0..q {
+            let sigma: f64 =
+                (0..n).map(|i| resid[(i, r)] * resid[(i, s)]).sum::<f64>() / (n - k) as f64;
+            let expected = Mat::from_fn(d, d, |a, b| sigma * inv[(a, b)]);
+            let block = full.block(r, s).to_owned();
+            assert_close(&block, &expected, 1e-8, 0.0, "eNAC block");
+            if r == s {
+                let diag = Mat::from_fn(d, d, |a, b| per_column[r][(a, b)] / n as f64);
+                assert_close(
+                    &block,
+                    &diag,
+                    1e-10,
+                    0.0,
+                    "eNAC diagonal block vs per-column / N",
+                );
+            }
+        }
+    }
+}
