@@ -3,14 +3,20 @@
 //!
 //! One evaluation = one pass of the chosen policy-gradient estimator over all trajectories with
 //! the scalar reward `R(·; ω)`, giving `ĝ(ω)` and `C(ω) = ½‖ĝ(ω)‖²` (paper eq. (1), `x = y = 2`).
-//! The optimizer is Nelder–Mead on `z ∈ R^q` with `ω = map(z)` (the exact Euclidean projection
-//! onto the simplex for the simplex domain), started at the centre of the domain with initial
-//! steps 0.1, stopped when the spread of `C` over the Nelder–Mead simplex is
-//! `≤ 1e-12·max(1, C_best)` or after 500 evaluations (per start).
+//! The default optimizer is the paper's: COBYLA ([`Optimizer::Cobyla`], NLopt's algorithm
+//! through the `cobyla` crate) with the domain as constraints. On the simplex `Σω = 1` is met by
+//! parametrization, `ω_q = 1 − Σ_{i<q} ω_i`, and `ω ≥ 0` by the bounds `ω_i ∈ [0, 1]` (`i < q`)
+//! and the linear inequality `1 − Σ_{i<q} ω_i ≥ 0` ([`SimplexConstraints`]). Started at the
+//! centre of the domain with trust radius 0.1, stopped by NLopt's relative step rule
+//! (`xtol_rel = 1e-10`: the trust radius has shrunk to `1e-10·0.1`) or after 5000 evaluations
+//! per start; NLopt's `ftol_rel` is available and off by default (see [`COBYLA_FTOL_REL`]).
 //!
-//! Two safeguards, on by default and documented on [`GeneralGirl::restart`] and
-//! [`GeneralGirl::outside_penalty`], keep Nelder–Mead from collapsing in the flat regions
-//! of `C(Π_Δ(z))`; switching both off gives the literal §5 search.
+//! [`Optimizer::NelderMead`] is the earlier search: Nelder–Mead on `z ∈ R^q` with
+//! `ω = map(z)` (the exact Euclidean projection onto the simplex for the simplex domain), initial
+//! steps 0.1, stopped when the spread of `C` over the Nelder–Mead simplex is
+//! `≤ 1e-12·max(1, C_best)` or at the cap. Two safeguards, on by default and documented on
+//! [`GeneralGirl::restart`] and [`GeneralGirl::outside_penalty`], keep it from collapsing in the
+//! flat regions of `C(Π_Δ(z))`; switching both off gives the literal Nelder–Mead search.
 //!
 //! Convexity: for rewards affine in `ω` the objective is convex (one start suffices). The
 //! paper's Lemma 1 extends this to rewards convex in `ω`, which is false (docs/method.md §5), so for
@@ -23,6 +29,7 @@ use girl_mdp::{Dataset, Episode};
 use girl_policy::DifferentiablePolicy;
 use rand::RngExt;
 
+use crate::cobyla_search::{CobylaProblem, LinearInequality};
 use crate::simplex::project_onto_simplex;
 use crate::{Result, SolveError};
 
@@ -177,6 +184,48 @@ impl Domain {
         }
     }
 
+    /// The COBYLA form of the domain: bounds, and for the simplex `Σω = 1` as the two linear
+    /// inequalities `Σω − 1 ≥ 0` and `1 − Σω ≥ 0` (as NLopt's COBYLA does with an equality).
+    fn cobyla_problem<'a>(
+        &self,
+        x0: &'a [f64],
+        rho_begin: f64,
+        xtol_rel: f64,
+        ftol_rel: f64,
+        max_evaluations: usize,
+    ) -> CobylaProblem<'a> {
+        let q = x0.len();
+        let (bounds, constraints) = match self {
+            Domain::Simplex => (
+                vec![(0.0, 1.0); q],
+                vec![
+                    LinearInequality {
+                        a: vec![1.0; q],
+                        b: -1.0,
+                    },
+                    LinearInequality {
+                        a: vec![-1.0; q],
+                        b: 1.0,
+                    },
+                ],
+            ),
+            Domain::Box { lower, upper } => (
+                lower.iter().copied().zip(upper.iter().copied()).collect(),
+                vec![],
+            ),
+            Domain::Unconstrained => (vec![(f64::NEG_INFINITY, f64::INFINITY); q], vec![]),
+        };
+        CobylaProblem {
+            x0,
+            bounds,
+            constraints,
+            rho_begin,
+            xtol_rel,
+            ftol_rel,
+            max_evaluations,
+        }
+    }
+
     fn centre(&self, q: usize) -> Vec<f64> {
         match self {
             Domain::Simplex | Domain::Unconstrained => vec![1.0 / q as f64; q],
@@ -232,14 +281,66 @@ impl Domain {
     }
 }
 
-/// Why one Nelder–Mead run stopped.
+/// Why one search stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum SearchTermination {
-    /// The spread of `C` over the Nelder–Mead simplex fell to `≤ spread_tol·max(1, C_best)`.
+    /// Nelder–Mead: the spread of `C` over the simplex fell to `≤ spread_tol·max(1, C_best)`.
     Converged,
     /// The evaluation cap was reached.
     EvaluationCap,
+    /// COBYLA: the trust radius shrank to `ρ_end = xtol_rel·ρ_beg` (NLopt's `XTOL_REACHED`).
+    StepTolerance,
+    /// COBYLA: between two consecutive trust radii the best objective changed by less than
+    /// `ftol_rel` relative (NLopt's `FTOL_REACHED`).
+    ObjectiveTolerance,
+    /// COBYLA: rounding errors stopped progress before a tolerance was met (NLopt's
+    /// `ROUNDOFF_LIMITED`); the point is the best found, flagged as not converged.
+    RoundoffLimited,
+}
+
+impl SearchTermination {
+    /// Whether a stopping rule fired (not the cap, not rounding).
+    pub fn converged(self) -> bool {
+        matches!(
+            self,
+            SearchTermination::Converged
+                | SearchTermination::StepTolerance
+                | SearchTermination::ObjectiveTolerance
+        )
+    }
+}
+
+/// How COBYLA meets `Σω = 1` on the simplex domain.
+///
+/// Measured on Table 1's 5-D data (2 datasets × 3 sizes × 5 estimators, no cap): both forms
+/// reach the QP's optimum within 3.4e-7 (L∞), the eliminated one in at most 2141 evaluations
+/// (median 231), the two inequalities in at most 4560 (median 313); with the paper's 500 cap the
+/// inequality form stopped short in 6 of 30 runs (gaps up to 1.7e-2), the eliminated one in 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum SimplexConstraints {
+    /// `ω_q = 1 − Σ_{i<q} ω_i` eliminated: COBYLA works on `ω_1..ω_{q−1} ∈ [0, 1]` with the one
+    /// inequality `1 − Σ_{i<q} ω_i ≥ 0` (`ω_q ≥ 0`). Every evaluated point sums to 1 exactly.
+    #[default]
+    Eliminated,
+    /// `ω ∈ [0, 1]^q` and the equality as the two inequalities `Σω − 1 ≥ 0`, `1 − Σω ≥ 0`
+    /// (what NLopt's COBYLA does with an equality constraint); points off the simplex are
+    /// evaluated during the search.
+    Inequalities,
+}
+
+/// The derivative-free optimizer of the paper-faithful search.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum Optimizer {
+    /// COBYLA (Powell 1994) on `ω` with the domain as constraints, NLopt's stopping rules: the
+    /// paper's optimizer (docs/method.md §5.3).
+    #[default]
+    Cobyla,
+    /// Nelder–Mead on `z` with `ω = map(z)`, the spread test, and the safeguards of
+    /// [`GeneralGirl::restart`] and [`GeneralGirl::outside_penalty`].
+    NelderMead,
 }
 
 /// One start of the search.
@@ -253,7 +354,8 @@ pub struct StartReport {
     pub objective: f64,
     /// Objective evaluations used by this start.
     pub evaluations: usize,
-    /// Nelder–Mead restarts from the projected best point (see [`GeneralGirl::restart`]).
+    /// Nelder–Mead restarts from the projected best point (see [`GeneralGirl::restart`]); 0
+    /// for COBYLA.
     pub restarts: usize,
     /// Why it stopped.
     pub termination: SearchTermination,
@@ -262,6 +364,8 @@ pub struct StartReport {
 /// Diagnostics of a paper-faithful GIRL solve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneralGirlDiagnostics {
+    /// The optimizer used.
+    pub optimizer: Optimizer,
     /// Total objective evaluations (estimator passes) over all starts.
     pub evaluations: usize,
     /// Whether the best start stopped at the evaluation cap.
@@ -289,13 +393,32 @@ pub struct GeneralGirlResult {
 /// independent of any data seed; the sparsest-member search uses stream 0 of the same seed).
 pub const MULTI_START_SEED: u64 = 0x5A4D1F;
 
-/// GIRL with a general reward, paper-faithful mode (docs/method.md §5): derivative-free Nelder–Mead
-/// on `C(ω) = ½‖ĝ(ω)‖²`, one estimator pass per evaluation.
+/// Default evaluation cap per start. The paper capped NLopt at 500; COBYLA needs up to ≈ 2100
+/// on Table 1's data (see [`SimplexConstraints`]), so the default lets it converge and the
+/// evaluations used are reported.
+pub const DEFAULT_MAX_EVALUATIONS: usize = 5000;
+
+/// Default `xtol_rel` of the COBYLA search: `ρ_end = 1e-10·ρ_beg` (the original code's NLopt
+/// setting).
+pub const COBYLA_XTOL_REL: f64 = 1e-10;
+
+/// Default `ftol_rel` of the COBYLA search: 0, off. NLopt tests it when the trust radius is
+/// halved, and it fires when COBYLA stagnates: on Table 1's data `ftol_rel = 1e-14` (the
+/// original code's setting) stopped runs after 40–60 evaluations with weights 2.8e-3–6.2e-3 from
+/// the optimum.
+pub const COBYLA_FTOL_REL: f64 = 0.0;
+
+/// GIRL with a general reward, paper-faithful mode (docs/method.md §5.3): a derivative-free search
+/// (COBYLA by default) on `C(ω) = ½‖ĝ(ω)‖²`, one estimator pass per evaluation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneralGirl {
     estimator: Estimator,
     gamma: f64,
     domain: Domain,
+    optimizer: Optimizer,
+    simplex_constraints: SimplexConstraints,
+    xtol_rel: f64,
+    ftol_rel: f64,
     max_evaluations: usize,
     spread_tol: f64,
     initial_step: f64,
@@ -306,14 +429,20 @@ pub struct GeneralGirl {
 }
 
 impl GeneralGirl {
-    /// Defaults of docs/method.md §5: simplex domain, 500 evaluations per start, spread tolerance
-    /// `1e-12`, initial steps 0.1, 1 start for affine rewards and 8 otherwise.
+    /// Defaults of docs/method.md §5.3: simplex domain, COBYLA with `ω_q` eliminated,
+    /// `xtol_rel = 1e-10`, `ftol_rel` off and initial trust radius 0.1, 5000 evaluations per
+    /// start, 1 start for affine rewards and 8 otherwise (Nelder–Mead, if chosen: spread tolerance `1e-12`,
+    /// initial steps 0.1).
     pub fn new(estimator: Estimator, gamma: f64) -> Self {
         Self {
             estimator,
             gamma,
             domain: Domain::Simplex,
-            max_evaluations: 500,
+            optimizer: Optimizer::Cobyla,
+            simplex_constraints: SimplexConstraints::Eliminated,
+            xtol_rel: COBYLA_XTOL_REL,
+            ftol_rel: COBYLA_FTOL_REL,
+            max_evaluations: DEFAULT_MAX_EVALUATIONS,
             spread_tol: 1e-12,
             initial_step: 0.1,
             starts: None,
@@ -329,19 +458,47 @@ impl GeneralGirl {
         self
     }
 
-    /// Evaluation cap per start. Default 500.
+    /// The optimizer. Default [`Optimizer::Cobyla`].
+    pub fn optimizer(mut self, optimizer: Optimizer) -> Self {
+        self.optimizer = optimizer;
+        self
+    }
+
+    /// How COBYLA meets `Σω = 1` on the simplex. Default [`SimplexConstraints::Inequalities`].
+    pub fn simplex_constraints(mut self, how: SimplexConstraints) -> Self {
+        self.simplex_constraints = how;
+        self
+    }
+
+    /// COBYLA's relative step tolerance: the search stops when the trust radius has shrunk to
+    /// `xtol_rel·ρ_beg` (NLopt's rule). Default [`COBYLA_XTOL_REL`]; 0 disables it.
+    pub fn xtol_rel(mut self, tol: f64) -> Self {
+        self.xtol_rel = tol;
+        self
+    }
+
+    /// COBYLA's relative objective tolerance: the search stops when the best `C` of two
+    /// consecutive trust radii differ by less than `ftol_rel·|C|` (NLopt's rule). Default
+    /// [`COBYLA_FTOL_REL`]; 0 disables it.
+    pub fn ftol_rel(mut self, tol: f64) -> Self {
+        self.ftol_rel = tol;
+        self
+    }
+
+    /// Evaluation cap per start. Default [`DEFAULT_MAX_EVALUATIONS`].
     pub fn max_evaluations(mut self, n: usize) -> Self {
         self.max_evaluations = n;
         self
     }
 
-    /// Relative spread tolerance of the stopping rule. Default `1e-12`.
+    /// Relative spread tolerance of the Nelder–Mead stopping rule. Default `1e-12`.
     pub fn spread_tol(mut self, tol: f64) -> Self {
         self.spread_tol = tol;
         self
     }
 
-    /// Initial Nelder–Mead step along each coordinate. Default 0.1.
+    /// Initial step along each coordinate: COBYLA's initial trust radius `ρ_beg`, or
+    /// Nelder–Mead's initial simplex edge. Default 0.1.
     pub fn initial_step(mut self, step: f64) -> Self {
         self.initial_step = step;
         self
@@ -354,7 +511,7 @@ impl GeneralGirl {
         self
     }
 
-    /// Restart rule (default on). When the spread test of docs/method.md §5 fires, Nelder–Mead is
+    /// Nelder–Mead only. Restart rule (default on). When the spread test of docs/method.md §5 fires, Nelder–Mead is
     /// restarted from the mapped best point `map(z_best)` (for the simplex: the projected
     /// weights) with fresh initial steps; the search has converged only when a restart brings
     /// no decrease of `C_best` beyond the spread tolerance. Evaluations count against the same
@@ -374,7 +531,8 @@ impl GeneralGirl {
         self
     }
 
-    /// Outside penalty (default on; simplex and box domains). Nelder–Mead minimizes
+    /// Nelder–Mead only. Outside penalty (default on; simplex and box domains). Nelder–Mead
+    /// minimizes
     /// `C(map(z)) + ρ·‖z − map(z)‖²` with `ρ = max(1, |C(z₀)|)` fixed at the start's first
     /// evaluation; the reported objective is always `C(map(z))`. The penalty is 0 on the
     /// domain, so the minimizer is unchanged (`z* = ω*`), but it removes the flat regions of
@@ -416,6 +574,14 @@ impl GeneralGirl {
                 name: "spread_tol",
                 reason: format!("must be finite and >= 0, got {}", self.spread_tol),
             });
+        }
+        for (name, tol) in [("xtol_rel", self.xtol_rel), ("ftol_rel", self.ftol_rel)] {
+            if !(tol.is_finite() && tol >= 0.0) {
+                return Err(SolveError::InvalidParameter {
+                    name,
+                    reason: format!("must be finite and >= 0, got {tol}"),
+                });
+            }
         }
         if !(self.initial_step.is_finite() && self.initial_step > 0.0) {
             return Err(SolveError::InvalidParameter {
@@ -525,40 +691,55 @@ impl GeneralGirl {
         let mut reports = Vec::with_capacity(n_starts);
         let mut best: Option<(usize, Vec<f64>)> = None; // (report index, gradient)
         for z0 in starts {
-            // Penalty weight for the distance outside the domain (see `outside_penalty`).
-            let mut rho: Option<f64> = None;
-            let penalize = self.outside_penalty && self.domain != Domain::Unconstrained;
-            let mut f = |z: &[f64]| -> Result<f64> {
-                let omega = self.domain.map(z);
-                let c = self
-                    .evaluate(&mut ws, &mut g, data, policy, reward, &omega)?
-                    .0;
-                if !penalize {
-                    return Ok(c);
+            let outcome = match self.optimizer {
+                Optimizer::Cobyla => {
+                    let mut f = |omega: &[f64]| -> Result<f64> {
+                        Ok(self
+                            .evaluate(&mut ws, &mut g, data, policy, reward, omega)?
+                            .0)
+                    };
+                    self.cobyla(&mut f, &z0)?
                 }
-                let r = *rho.get_or_insert(c.abs().max(1.0));
-                let dist2: f64 = z.iter().zip(&omega).map(|(a, b)| (a - b) * (a - b)).sum();
-                Ok(c + r * dist2)
+                Optimizer::NelderMead => {
+                    // Penalty weight for the distance outside the domain (see
+                    // `outside_penalty`).
+                    let mut rho: Option<f64> = None;
+                    let penalize = self.outside_penalty && self.domain != Domain::Unconstrained;
+                    let mut f = |z: &[f64]| -> Result<f64> {
+                        let omega = self.domain.map(z);
+                        let c = self
+                            .evaluate(&mut ws, &mut g, data, policy, reward, &omega)?
+                            .0;
+                        if !penalize {
+                            return Ok(c);
+                        }
+                        let r = *rho.get_or_insert(c.abs().max(1.0));
+                        let dist2: f64 = z.iter().zip(&omega).map(|(a, b)| (a - b) * (a - b)).sum();
+                        Ok(c + r * dist2)
+                    };
+                    nelder_mead_with_restarts(
+                        &mut f,
+                        &z0,
+                        |z: &[f64]| self.domain.map(z),
+                        self.initial_step,
+                        self.max_evaluations,
+                        self.spread_tol,
+                        self.restart,
+                    )?
+                }
             };
-            let nm = nelder_mead_with_restarts(
-                &mut f,
-                &z0,
-                |z: &[f64]| self.domain.map(z),
-                self.initial_step,
-                self.max_evaluations,
-                self.spread_tol,
-                self.restart,
-            )?;
-            let weights = self.domain.map(&nm.x);
+            // COBYLA ends on the domain up to rounding (its constraints are linear, so modelled
+            // exactly); the map (projection, clip) removes that rounding.
+            let weights = self.domain.map(&outcome.x);
             let (objective, grad) =
                 self.evaluate(&mut ws, &mut g, data, policy, reward, &weights)?;
             reports.push(StartReport {
                 start: z0,
                 weights,
                 objective,
-                evaluations: nm.evaluations,
-                restarts: nm.restarts,
-                termination: nm.termination,
+                evaluations: outcome.evaluations,
+                restarts: outcome.restarts,
+                termination: outcome.termination,
             });
             let idx = reports.len() - 1;
             let better = match &best {
@@ -576,11 +757,53 @@ impl GeneralGirl {
             objective: r.objective,
             gradient,
             diagnostics: GeneralGirlDiagnostics {
+                optimizer: self.optimizer,
                 evaluations: reports.iter().map(|s| s.evaluations).sum(),
                 cap_hit: r.termination == SearchTermination::EvaluationCap,
                 termination: r.termination,
                 starts: reports,
             },
+        })
+    }
+}
+
+impl GeneralGirl {
+    /// One COBYLA run from `x0` (see [`Optimizer::Cobyla`] and [`SimplexConstraints`]).
+    fn cobyla(&self, f: &mut dyn FnMut(&[f64]) -> Result<f64>, x0: &[f64]) -> Result<NmOutcome> {
+        let q = x0.len();
+        let eliminate = self.domain == Domain::Simplex
+            && self.simplex_constraints == SimplexConstraints::Eliminated
+            && q > 1;
+        // With elimination COBYLA works on y = ω_1..ω_{q−1}, ω_q = 1 − Σy.
+        let lift = |y: &[f64]| -> Vec<f64> {
+            let mut w = y.to_vec();
+            if eliminate {
+                w.push(1.0 - y.iter().sum::<f64>());
+            }
+            w
+        };
+        let start = if eliminate { &x0[..q - 1] } else { x0 };
+        let mut problem = self.domain.cobyla_problem(
+            start,
+            self.initial_step,
+            self.xtol_rel,
+            self.ftol_rel,
+            self.max_evaluations,
+        );
+        if eliminate {
+            problem.bounds = vec![(0.0, 1.0); q - 1];
+            problem.constraints = vec![LinearInequality {
+                a: vec![-1.0; q - 1],
+                b: 1.0,
+            }];
+        }
+        let out = crate::cobyla_search::minimize(|y: &[f64]| f(&lift(y)), &problem)?;
+        Ok(NmOutcome {
+            x: lift(&out.x),
+            fx: out.fx,
+            evaluations: out.evaluations,
+            restarts: 0,
+            termination: out.termination,
         })
     }
 }

@@ -29,6 +29,7 @@ pub mod baselines;
 mod bound;
 pub mod chi2;
 mod cluster;
+mod cobyla_search;
 mod error;
 mod general;
 mod girl;
@@ -56,8 +57,9 @@ pub use cluster::{
 };
 pub use error::SolveError;
 pub use general::{
-    Domain, GeneralGirl, GeneralGirlDiagnostics, GeneralGirlResult, LinearReward, MULTI_START_SEED,
-    ParametricReward, SearchTermination, StartReport,
+    COBYLA_FTOL_REL, COBYLA_XTOL_REL, DEFAULT_MAX_EVALUATIONS, Domain, GeneralGirl,
+    GeneralGirlDiagnostics, GeneralGirlResult, LinearReward, MULTI_START_SEED, Optimizer,
+    ParametricReward, SearchTermination, SimplexConstraints, StartReport,
 };
 pub use girl::{Girl, GirlDiagnostics, GirlNorm, GirlResult, GirlTermination};
 pub use linalg::RANK_EPS;

@@ -126,8 +126,8 @@ fn paper_faithful_girl_agrees_with_the_fast_mode_on_linear_rewards() {
                 .unwrap();
             let diag = &slow.diagnostics;
             assert_eq!(diag.starts.len(), 1, "affine reward: one start");
-            assert!(diag.evaluations <= 500);
-            if diag.termination == SearchTermination::Converged {
+            assert!(diag.evaluations <= girl_solve::DEFAULT_MAX_EVALUATIONS);
+            if diag.termination.converged() {
                 assert!(linf(&slow.weights, &fast.weights) < 1e-6, "{dim} {est:?}");
                 assert!(
                     (slow.objective - fast.objective).abs() <= 1e-9 * fast.objective.max(1e-300),
@@ -266,19 +266,26 @@ fn box_domain_and_cap() {
     for p in [centre, lower.clone()] {
         assert!(res.objective <= girl.objective(&data, &policy, &reward, &p).unwrap().0);
     }
-    // The evaluation cap is honoured and reported.
-    let capped = girl
-        .clone()
-        .max_evaluations(12)
-        .spread_tol(0.0)
-        .solve(&data, &policy, &reward)
-        .unwrap();
-    assert!(capped.diagnostics.cap_hit);
-    assert_eq!(
-        capped.diagnostics.termination,
-        SearchTermination::EvaluationCap
-    );
-    assert!(capped.diagnostics.evaluations <= 12);
+    // The evaluation cap is honoured and reported, by both optimizers.
+    for optimizer in [
+        girl_solve::Optimizer::Cobyla,
+        girl_solve::Optimizer::NelderMead,
+    ] {
+        let capped = girl
+            .clone()
+            .optimizer(optimizer)
+            .max_evaluations(12)
+            .spread_tol(0.0)
+            .solve(&data, &policy, &reward)
+            .unwrap();
+        assert!(capped.diagnostics.cap_hit);
+        assert_eq!(
+            capped.diagnostics.termination,
+            SearchTermination::EvaluationCap
+        );
+        assert!(capped.diagnostics.evaluations <= 12);
+        assert_eq!(capped.diagnostics.optimizer, optimizer);
+    }
 }
 
 #[test]
@@ -296,6 +303,7 @@ fn projection_flatness_without_penalty_and_restart() {
     let fast = Girl::new().solve_with_data(&d, &data).unwrap();
     let reward = LinearReward::of(&data);
     let literal = GeneralGirl::new(est, 0.9)
+        .optimizer(girl_solve::Optimizer::NelderMead)
         .restart(false)
         .outside_penalty(false)
         .solve(&data, &policy, &reward)
@@ -318,4 +326,43 @@ fn projection_flatness_without_penalty_and_restart() {
         default.diagnostics.termination,
         default.diagnostics.evaluations
     );
+}
+
+#[test]
+fn cobyla_converges_to_the_qp_optimum_on_table1_data() {
+    // Table 1's 5-D weights (ω_1 = 0.0188 near a face), every estimator, three sizes, two
+    // datasets: COBYLA must stop on its step tolerance before the cap, at the QP's optimum (the
+    // exact active-set solution on the same D, an independent route) within 1e-6 in L∞.
+    let w = [0.0188, 0.2683, 0.0816, 0.5197, 0.1116];
+    let lqr = Lqr::paper(5).unwrap();
+    let policy = lqr.expert_policy(&w, 1.0).unwrap();
+    let mut worst = 0.0f64;
+    let mut max_evals = 0;
+    for seed in [1u64, 2] {
+        let data = lqr.simulate(&policy, 1000, seed).unwrap();
+        for n in [10usize, 100, 1000] {
+            let prefix = data.prefix(n).unwrap();
+            for est in Estimator::ALL {
+                let d = girl_gradient::jacobian(est, &prefix, &policy, 0.9).unwrap();
+                let fast = Girl::new().solve_with_data(&d, &prefix).unwrap();
+                let slow = GeneralGirl::new(est, 0.9)
+                    .solve(&prefix, &policy, &LinearReward::of(&prefix))
+                    .unwrap();
+                let diag = &slow.diagnostics;
+                let gap = linf(&slow.weights, &fast.weights);
+                eprintln!(
+                    "seed {seed} N {n} {est:?}: {:?} after {} evaluations, gap {gap:.1e}",
+                    diag.termination, diag.evaluations
+                );
+                assert!(diag.termination.converged(), "{seed} {n} {est:?}");
+                assert!(!diag.cap_hit);
+                assert!(gap < 1e-6, "{seed} {n} {est:?}: {gap}");
+                assert!((slow.weights.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+                assert!(slow.weights.iter().all(|v| *v >= 0.0));
+                worst = worst.max(gap);
+                max_evals = max_evals.max(diag.evaluations);
+            }
+        }
+    }
+    eprintln!("COBYLA on Table 1 data: largest gap {worst:.1e}, most evaluations {max_evals}");
 }
