@@ -8,7 +8,7 @@
 //! parametrization, `ω_q = 1 − Σ_{i<q} ω_i`, and `ω ≥ 0` by the bounds `ω_i ∈ [0, 1]` (`i < q`)
 //! and the linear inequality `1 − Σ_{i<q} ω_i ≥ 0` ([`SimplexConstraints`]). Started at the
 //! centre of the domain with trust radius 0.1, stopped by NLopt's relative step rule
-//! (`xtol_rel = 1e-10`: the trust radius has shrunk to `1e-10·0.1`) or after 5000 evaluations
+//! (`xtol_rel = 1e-10`: the trust radius has shrunk to `1e-10·0.1`) or after 20 000 evaluations
 //! per start; NLopt's `ftol_rel` is available and off by default (see [`COBYLA_FTOL_REL`]).
 //!
 //! [`Optimizer::NelderMead`] is the earlier search: Nelder–Mead on `z ∈ R^q` with
@@ -393,10 +393,11 @@ pub struct GeneralGirlResult {
 /// independent of any data seed; the sparsest-member search uses stream 0 of the same seed).
 pub const MULTI_START_SEED: u64 = 0x5A4D1F;
 
-/// Default evaluation cap per start. The paper capped NLopt at 500; COBYLA needs up to ≈ 2100
-/// on Table 1's data (see [`SimplexConstraints`]), so the default lets it converge and the
-/// evaluations used are reported.
-pub const DEFAULT_MAX_EVALUATIONS: usize = 5000;
+/// Default evaluation cap per start. The paper capped NLopt at 500; COBYLA, whose linear models
+/// converge slowly on an ill-conditioned quadratic, needed up to 2141 evaluations on Table 1's
+/// data in the tests (see [`SimplexConstraints`]) and more than 5000 on one quick-grid run, so
+/// the default lets it converge and the evaluations used are reported.
+pub const DEFAULT_MAX_EVALUATIONS: usize = 20_000;
 
 /// Default `xtol_rel` of the COBYLA search: `ρ_end = 1e-10·ρ_beg` (the original code's NLopt
 /// setting).
@@ -430,7 +431,7 @@ pub struct GeneralGirl {
 
 impl GeneralGirl {
     /// Defaults of docs/method.md §5.3: simplex domain, COBYLA with `ω_q` eliminated,
-    /// `xtol_rel = 1e-10`, `ftol_rel` off and initial trust radius 0.1, 5000 evaluations per
+    /// `xtol_rel = 1e-10`, `ftol_rel` off and initial trust radius 0.1, 20 000 evaluations per
     /// start, 1 start for affine rewards and 8 otherwise (Nelder–Mead, if chosen: spread tolerance `1e-12`,
     /// initial steps 0.1).
     pub fn new(estimator: Estimator, gamma: f64) -> Self {
