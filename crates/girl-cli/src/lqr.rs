@@ -1,17 +1,72 @@
 //! `girl lqr exact` and `girl lqr expert`: closed-form quantities of the multi-objective LQR.
 
-use clap::{Args, Subcommand};
+use clap::{Args, Subcommand, ValueEnum};
+use faer::Mat;
 use girl_envs::{Horizon, InitialState, Lqr};
 use girl_policy::{GaussianPolicy, MeanModel};
 use serde_json::json;
 
 use crate::common::{CliResult, check_gamma, check_simplex, format_row, matrix_rows};
 
+/// Which reward features (objectives) the LQR has (docs/method.md §2.1).
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Objectives {
+    /// `q = n`: `φ_i = −(sᵀQ_i s + aᵀR_i a)` with the paper's `ε = 0.1` matrices.
+    Paper,
+    /// `q = 2`: `φ_1 = −sᵀs`, `φ_2 = −aᵀa` (`Q_1 = I, R_1 = 0`; `Q_2 = 0, R_2 = I`); at
+    /// `--dim 1` the two-objective LQR of the paper's Fig. 3 (docs/method.md §7.4).
+    StateAction,
+}
+
+impl Objectives {
+    /// The number of objectives `q` at state dimension `dim`.
+    pub(crate) fn count(self, dim: usize) -> usize {
+        match self {
+            Objectives::Paper => dim,
+            Objectives::StateAction => 2,
+        }
+    }
+
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Objectives::Paper => "paper",
+            Objectives::StateAction => "state-action",
+        }
+    }
+
+    /// The explicit choice, or from the number of weights: `state-action` when there are 2
+    /// weights and `dim ≠ 2`, else `paper`.
+    pub(crate) fn resolve(choice: Option<Objectives>, dim: usize, weights: usize) -> Objectives {
+        choice.unwrap_or(if weights == 2 && dim != 2 {
+            Objectives::StateAction
+        } else {
+            Objectives::Paper
+        })
+    }
+
+    /// Checks that `weights` has one entry per objective and lies on the simplex.
+    pub(crate) fn check_weights(self, weights: &[f64], dim: usize) -> CliResult<()> {
+        match self {
+            Objectives::Paper => check_simplex(weights, dim),
+            Objectives::StateAction if weights.len() != 2 => Err(format!(
+                "--weights has {} entries but --objectives state-action has 2 objectives                  (state cost, action cost)",
+                weights.len()
+            )),
+            Objectives::StateAction => check_simplex(weights, 2),
+        }
+    }
+}
+
 #[derive(Args, Debug)]
 pub(crate) struct LqrSettings {
-    /// State (= action = objective) dimension.
+    /// State (= action) dimension n; with the paper's objectives also their number q.
     #[arg(long)]
     pub(crate) dim: usize,
+    /// Reward features: `paper` (q = n) or `state-action` (q = 2: −sᵀs and −aᵀa; with --dim 1
+    /// the LQR of the paper's Fig. 3). Default: `state-action` when --weights has 2 entries
+    /// and --dim is not 2, else `paper`.
+    #[arg(long, value_enum)]
+    pub(crate) objectives: Option<Objectives>,
     /// Discount factor γ.
     #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
     pub(crate) gamma: f64,
@@ -53,9 +108,12 @@ pub(crate) struct LqrExactArgs {
 
 #[derive(Args, Debug)]
 pub(crate) struct LqrExpertArgs {
-    /// State (= action = objective) dimension.
+    /// State (= action) dimension n.
     #[arg(long)]
     pub(crate) dim: usize,
+    /// Reward features, as for `girl simulate lqr`.
+    #[arg(long, value_enum)]
+    pub(crate) objectives: Option<Objectives>,
     /// Weights on the simplex, comma-separated.
     #[arg(
         long,
@@ -72,17 +130,27 @@ pub(crate) struct LqrExpertArgs {
     pub(crate) json: bool,
 }
 
-pub(crate) fn build_lqr(s: &LqrSettings, horizon: usize, initial: InitialState) -> CliResult<Lqr> {
+pub(crate) fn build_lqr(
+    s: &LqrSettings,
+    objectives: Objectives,
+    horizon: usize,
+    initial: InitialState,
+) -> CliResult<Lqr> {
     check_gamma(s.gamma)?;
     if s.dim == 0 {
         return Err("--dim must be at least 1".into());
     }
-    Lqr::builder(s.dim)
+    let mut builder = Lqr::builder(s.dim)
         .gamma(s.gamma)
         .horizon(horizon)
-        .initial_state(initial)
-        .build()
-        .map_err(|e| e.to_string())
+        .initial_state(initial);
+    if objectives == Objectives::StateAction {
+        let n = s.dim;
+        let eye = Mat::<f64>::identity(n, n);
+        let zero = Mat::<f64>::zeros(n, n);
+        builder = builder.objectives(vec![eye.clone(), zero.clone()], vec![zero, eye]);
+    }
+    builder.build().map_err(|e| e.to_string())
 }
 
 pub(crate) fn parse_horizon(text: &str) -> CliResult<Horizon> {
@@ -112,8 +180,10 @@ pub(crate) fn lqr_exact(a: &LqrExactArgs) -> CliResult<()> {
         Horizon::Finite(t) => t,
         Horizon::Infinite => 50,
     };
+    let objectives = a.lqr.objectives.unwrap_or(Objectives::Paper);
     let lqr = build_lqr(
         &a.lqr,
+        objectives,
         steps,
         InitialState::Fixed(vec![a.lqr.s0; a.lqr.dim]),
     )?;
@@ -145,9 +215,11 @@ pub(crate) fn lqr_exact(a: &LqrExactArgs) -> CliResult<()> {
 }
 
 pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
-    check_simplex(&a.weights, a.dim)?;
+    let objectives = Objectives::resolve(a.objectives, a.dim, a.weights.len());
+    objectives.check_weights(&a.weights, a.dim)?;
     let settings = LqrSettings {
         dim: a.dim,
+        objectives: Some(objectives),
         gamma: a.gamma,
         s0: -10.0,
         std: 1.0,
@@ -155,7 +227,12 @@ pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
     if a.gamma >= 1.0 {
         return Err("--gamma must be below 1 for the (infinite-horizon) Riccati expert".into());
     }
-    let lqr = build_lqr(&settings, 50, InitialState::Fixed(vec![-10.0; a.dim]))?;
+    let lqr = build_lqr(
+        &settings,
+        objectives,
+        50,
+        InitialState::Fixed(vec![-10.0; a.dim]),
+    )?;
     let k = lqr.optimal_gain(&a.weights).map_err(|e| e.to_string())?;
     let gains: Vec<f64> = (0..a.dim).map(|j| k[(j, j)]).collect();
     if a.json {

@@ -10,14 +10,15 @@ use girl_experiments::policy_file::PolicySpec;
 use girl_mdp::formats::write_demonstrations_csv;
 use serde_json::{Value, json};
 
-use crate::common::{CliResult, check_simplex, write_out};
-use crate::lqr::{LqrSettings, build_lqr};
+use crate::common::{CliResult, write_out};
+use crate::lqr::{LqrSettings, Objectives, build_lqr};
 use crate::mountain_car::SimulateMountainCarArgs;
 
 #[derive(Subcommand, Debug)]
 pub(crate) enum SimulateCommand {
     /// Demonstrations of the LQR expert optimal for --weights (writes demos.csv, policy.json,
-    /// meta.json into --out).
+    /// meta.json into --out). The paper's Fig. 3 setting: --dim 1 --weights 0.4,0.6
+    /// --s0-uniform 3.
     Lqr(SimulateLqrArgs),
     /// Demonstrations of the mountain-car expert (push in the direction of motion, random action
     /// with probability 0.1; starts p ~ U[-1.2, -0.9], v ~ U[-0.07, 0]).
@@ -29,7 +30,8 @@ pub(crate) enum SimulateCommand {
 pub(crate) struct SimulateLqrArgs {
     #[command(flatten)]
     pub(crate) lqr: LqrSettings,
-    /// Expert weights on the simplex, comma-separated (one per objective).
+    /// Expert weights on the simplex, comma-separated (one per objective: --dim entries for
+    /// the paper's objectives, 2 for --objectives state-action).
     #[arg(
         long,
         value_delimiter = ',',
@@ -58,7 +60,8 @@ pub(crate) struct SimulateLqrArgs {
 }
 
 pub(crate) fn simulate_lqr(a: &SimulateLqrArgs) -> CliResult<()> {
-    check_simplex(&a.weights, a.lqr.dim)?;
+    let objectives = Objectives::resolve(a.lqr.objectives, a.lqr.dim, a.weights.len());
+    objectives.check_weights(&a.weights, a.lqr.dim)?;
     if a.episodes == 0 {
         return Err("--episodes must be at least 1".into());
     }
@@ -67,7 +70,7 @@ pub(crate) fn simulate_lqr(a: &SimulateLqrArgs) -> CliResult<()> {
         Some(h) => return Err(format!("--s0-uniform must be positive, got {h}")),
         None => InitialState::Fixed(vec![a.lqr.s0; a.lqr.dim]),
     };
-    let lqr = build_lqr(&a.lqr, a.horizon, initial)?;
+    let lqr = build_lqr(&a.lqr, objectives, a.horizon, initial)?;
     let expert = lqr
         .expert_policy(&a.weights, a.lqr.std)
         .map_err(|e| e.to_string())?;
@@ -86,6 +89,8 @@ pub(crate) fn simulate_lqr(a: &SimulateLqrArgs) -> CliResult<()> {
     let meta = json!({
         "environment": "lqr",
         "dim": a.lqr.dim,
+        "objectives": objectives.name(),
+        "n_objectives": objectives.count(a.lqr.dim),
         "weights": a.weights,
         "episodes": a.episodes,
         "horizon": a.horizon,
