@@ -214,7 +214,7 @@ pub fn plot(cfg: &Fig1Config, cell: &Fig1Cell, out: &Path) -> Result<Vec<PathBuf
     let span = hx.max(hy);
     let frontier: Vec<(f64, f64)> = cell.frontier.iter().map(|f| (f[1], f[2])).collect();
     let mut lines = vec![XyLine {
-        label: "Pareto frontier J^T(K*(ω))".into(),
+        label: "Pareto frontier J(K*(ω)), 50 steps".into(),
         color: PALETTE[5],
         dashed: false,
         width: 3,
@@ -222,7 +222,7 @@ pub fn plot(cfg: &Fig1Config, cell: &Fig1Cell, out: &Path) -> Result<Vec<PathBuf
     }];
     lines.push(XyLine {
         label: format!(
-            "true plane, ω_E = ({:.2}, {:.2})",
+            "true plane, expert weights ({:.2}, {:.2})",
             cfg.weights[0], cfg.weights[1]
         ),
         color: PALETTE[7],
@@ -277,7 +277,7 @@ pub fn plot(cfg: &Fig1Config, cell: &Fig1Cell, out: &Path) -> Result<Vec<PathBuf
         x_range,
         y_range,
         lines,
-        markers: vec![("expert J^T(θ_E)".into(), PALETTE[0], (e[0], e[1]))],
+        markers: vec![("expert J(θ), 50 steps".into(), PALETTE[0], (e[0], e[1]))],
         inset: Some(Box::new(inset)),
     };
     write_xy_plot(&out.join("fig1"), &plot, (900, 720))

@@ -3,8 +3,9 @@
 //! The fixed expert weights `ω_E = (0.0188, 0.2683, 0.0816, 0.5197, 0.1116)` of the original
 //! timing run, 10 datasets per `N ∈ {10, 100, 1000}` (prefixes of one 1000-episode dataset), the
 //! five estimators, and three algorithms: PGIRL, fast GIRL (the QP on the cached `D`) and
-//! paper-faithful GIRL (Nelder–Mead re-estimating the gradient at every evaluation, at most 500
-//! evaluations). Time is wall clock from "dataset in memory" to "weights returned" (gradient
+//! paper-faithful GIRL (COBYLA re-estimating the gradient at every evaluation, run to its
+//! step tolerance; the paper capped NLopt at 500 evaluations, and the runs that needed more
+//! are counted). Time is wall clock from "dataset in memory" to "weights returned" (gradient
 //! estimation plus solve; no data generation, no I/O), measured single-threaded with no other
 //! cell running (Table 1 cells are [exclusive](crate::grid::CellKey::exclusive)).
 
@@ -20,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::estimators::cell_seed;
 use crate::fig2::{estimator_color, solve};
 use crate::grid::{Algorithm, check_episodes, estimator_name, estimator_names};
-use crate::plot::{LogPanel, PALETTE, Point, Series, write_log_panels};
+use crate::plot::{LogPanel, PALETTE, Point, Series, write_log_panels_shared_y};
 use crate::stats::{csv_num, linf, summarize};
 use crate::{ExperimentError, Result};
 
@@ -83,6 +84,9 @@ pub fn paper_time(algorithm: Algorithm, episodes: usize, e: Estimator) -> Option
     }
 }
 
+/// The paper's cap on GIRL's evaluations ("a maximum number of function evaluations to 500").
+pub const PAPER_MAX_EVALUATIONS: usize = 500;
+
 /// The configuration of Table 1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table1Config {
@@ -97,7 +101,8 @@ pub struct Table1Config {
     pub estimators: Vec<Estimator>,
     /// Algorithms.
     pub algorithms: Vec<Algorithm>,
-    /// Evaluation cap of paper-faithful GIRL (500).
+    /// Evaluation cap of paper-faithful GIRL ([`girl_solve::DEFAULT_MAX_EVALUATIONS`]:
+    /// high enough for COBYLA to converge; the paper's 500 is [`PAPER_MAX_EVALUATIONS`]).
     pub max_evaluations: usize,
     /// Standard deviation of the expert's Gaussian.
     pub expert_std: f64,
@@ -105,7 +110,7 @@ pub struct Table1Config {
 
 impl Table1Config {
     /// docs/method.md §7.3: 10 datasets, N ∈ {10, 100, 1000}, five estimators, three algorithms,
-    /// 500 evaluations.
+    /// a cap of [`girl_solve::DEFAULT_MAX_EVALUATIONS`] evaluations.
     pub fn full() -> Self {
         Self {
             weights: crate::estimators::expert_weights(5),
@@ -113,7 +118,7 @@ impl Table1Config {
             episodes: vec![10, 100, 1000],
             estimators: Estimator::ALL.to_vec(),
             algorithms: vec![Algorithm::Pgirl, Algorithm::Girl, Algorithm::GirlPaper],
-            max_evaluations: 500,
+            max_evaluations: girl_solve::DEFAULT_MAX_EVALUATIONS,
             expert_std: 1.0,
         }
     }
@@ -167,6 +172,9 @@ pub struct Table1Run {
     pub evaluations: Option<usize>,
     /// Whether the evaluation cap was hit (paper-faithful GIRL only).
     pub cap_hit: Option<bool>,
+    /// Why the search stopped (paper-faithful GIRL only), e.g. `StepTolerance`.
+    #[serde(default)]
+    pub termination: Option<String>,
     /// Why it failed.
     pub failure: Option<String>,
 }
@@ -198,12 +206,12 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
         for &estimator in &cfg.estimators {
             for &algorithm in &cfg.algorithms {
                 let start = Instant::now();
-                let (result, evaluations, cap_hit) = match algorithm {
+                let (result, evaluations, cap_hit, termination) = match algorithm {
                     Algorithm::Pgirl | Algorithm::Girl => {
                         let r = jacobian(estimator, &prefix, &policy, gamma)
                             .map_err(|e| e.to_string())
                             .and_then(|d| solve(algorithm, &d, &prefix));
-                        (r, None, None)
+                        (r, None, None, None)
                     }
                     Algorithm::GirlPaper => {
                         match GeneralGirl::new(estimator, gamma)
@@ -214,8 +222,9 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
                                 Ok(r.weights),
                                 Some(r.diagnostics.evaluations),
                                 Some(r.diagnostics.cap_hit),
+                                Some(format!("{:?}", r.diagnostics.termination)),
                             ),
-                            Err(e) => (Err(e.to_string()), None, None),
+                            Err(e) => (Err(e.to_string()), None, None, None),
                         }
                     }
                 };
@@ -230,6 +239,7 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
                         weights: Some(weights),
                         evaluations,
                         cap_hit,
+                        termination,
                         failure: None,
                     },
                     Err(f) => Table1Run {
@@ -241,6 +251,7 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
                         error: None,
                         evaluations: None,
                         cap_hit: None,
+                        termination: None,
                         failure: Some(f),
                     },
                 });
@@ -275,6 +286,12 @@ pub struct Table1Row {
     pub sd_s: Option<f64>,
     /// Mean evaluations (paper-faithful GIRL).
     pub mean_evaluations: Option<f64>,
+    /// Median evaluations (paper-faithful GIRL).
+    pub median_evaluations: Option<f64>,
+    /// Most evaluations over the datasets (paper-faithful GIRL).
+    pub max_evaluations: Option<f64>,
+    /// Runs that needed more than the paper's 500 evaluations.
+    pub runs_over_paper_cap: usize,
     /// Runs that hit the evaluation cap.
     pub cap_hits: usize,
     /// Median seconds per evaluation (paper-faithful GIRL).
@@ -341,6 +358,12 @@ pub fn aggregate(cfg: &Table1Config, cells: &[&Table1Cell]) -> Vec<Table1Row> {
                     mean_s: t.map(|t| t.mean),
                     sd_s: t.map(|t| t.sd),
                     mean_evaluations: summarize(&evals).map(|s| s.mean),
+                    median_evaluations: summarize(&evals).map(|s| s.median),
+                    max_evaluations: summarize(&evals).map(|s| s.max),
+                    runs_over_paper_cap: evals
+                        .iter()
+                        .filter(|e| **e > PAPER_MAX_EVALUATIONS as f64)
+                        .count(),
                     cap_hits: ok.iter().filter(|r| r.cap_hit == Some(true)).count(),
                     median_s_per_evaluation: summarize(&per_eval).map(|s| s.median),
                     mean_error: summarize(&errs).map(|s| s.mean),
@@ -356,13 +379,13 @@ pub fn aggregate(cfg: &Table1Config, cells: &[&Table1Cell]) -> Vec<Table1Row> {
 /// `table1.csv`: our times and, in separate columns, the paper's.
 pub fn to_csv(rows: &[Table1Row]) -> String {
     let mut s = String::from(
-        "episodes,estimator,algorithm,runs,failures,median_s,mean_s,sd_s,mean_evaluations,cap_hits,median_s_per_evaluation,mean_linf_error,max_linf_gap_to_fast_girl,paper_mean_s,paper_sd_s\n",
+        "episodes,estimator,algorithm,runs,failures,median_s,mean_s,sd_s,mean_evaluations,median_evaluations,max_evaluations,runs_over_500_evaluations,cap_hits,median_s_per_evaluation,mean_linf_error,max_linf_gap_to_fast_girl,runs_within_1e-6_of_fast_girl,paper_mean_s,paper_sd_s\n",
     );
     for r in rows {
         let paper = paper_time(r.algorithm, r.episodes, r.estimator);
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.episodes,
             r.estimator.short_name(),
             r.algorithm.name(),
@@ -372,10 +395,14 @@ pub fn to_csv(rows: &[Table1Row]) -> String {
             csv_num(r.mean_s),
             csv_num(r.sd_s),
             csv_num(r.mean_evaluations),
+            csv_num(r.median_evaluations),
+            csv_num(r.max_evaluations),
+            r.runs_over_paper_cap,
             r.cap_hits,
             csv_num(r.median_s_per_evaluation),
             csv_num(r.mean_error),
             csv_num(r.max_gap_to_fast),
+            r.runs_matching_fast,
             csv_num(paper.map(|p| p.0)),
             csv_num(paper.map(|p| p.1)),
         );
@@ -386,19 +413,20 @@ pub fn to_csv(rows: &[Table1Row]) -> String {
 /// `table1_runs.csv`: every timed run.
 pub fn runs_csv(cells: &[&Table1Cell]) -> String {
     let mut s = String::from(
-        "dataset,episodes,estimator,algorithm,seconds,evaluations,cap_hit,linf_error,failure\n",
+        "dataset,episodes,estimator,algorithm,seconds,evaluations,cap_hit,termination,linf_error,failure\n",
     );
     for (k, c) in cells.iter().enumerate() {
         for r in &c.runs {
             let _ = writeln!(
                 s,
-                "{k},{},{},{},{},{},{},{},{}",
+                "{k},{},{},{},{},{},{},{},{},{}",
                 r.episodes,
                 r.estimator.short_name(),
                 r.algorithm.name(),
                 csv_num(Some(r.seconds)),
                 r.evaluations.map(|e| e.to_string()).unwrap_or_default(),
                 r.cap_hit.map(|e| e.to_string()).unwrap_or_default(),
+                r.termination.as_deref().unwrap_or_default(),
                 csv_num(r.error),
                 r.failure
                     .as_deref()
@@ -410,24 +438,19 @@ pub fn runs_csv(cells: &[&Table1Cell]) -> String {
     s
 }
 
-/// Writes `table1.svg/png`: median time against N (log-log), one panel per algorithm.
+/// Writes `table1.svg/png`: median time against N (log-log), one panel per algorithm on one
+/// shared time scale, ours solid and the paper's (mean, its machine) dashed in the same colour.
 pub fn plot(cfg: &Table1Config, rows: &[Table1Row], out: &Path) -> Result<Vec<PathBuf>> {
     let panels: Vec<LogPanel> = cfg
         .algorithms
         .iter()
-        .map(|&a| LogPanel {
-            title: match a {
-                Algorithm::Girl => "GIRL (fast: QP on the cached D)".to_string(),
-                _ => a.label().to_string(),
-            },
-            x_label: "episodes N".into(),
-            y_label: "median seconds".into(),
-            series: cfg
-                .estimators
-                .iter()
-                .map(|&e| Series {
-                    label: e.paper_label().into(),
-                    color: PALETTE[estimator_color(e)],
+        .map(|&a| {
+            let mut series = Vec::new();
+            for &e in &cfg.estimators {
+                let color = PALETTE[estimator_color(e)];
+                series.push(Series {
+                    label: format!("{} (ours)", e.paper_label()),
+                    color,
                     dashed: false,
                     points: rows
                         .iter()
@@ -440,13 +463,42 @@ pub fn plot(cfg: &Table1Config, rows: &[Table1Row], out: &Path) -> Result<Vec<Pa
                             })
                         })
                         .collect(),
-                })
-                .collect(),
+                });
+                let paper: Vec<Point> = cfg
+                    .episodes
+                    .iter()
+                    .filter_map(|&n| {
+                        paper_time(a, n, e).map(|(m, _)| Point {
+                            x: n as f64,
+                            y: m,
+                            err: 0.0,
+                        })
+                    })
+                    .collect();
+                if !paper.is_empty() {
+                    series.push(Series {
+                        label: format!("{} (paper)", e.paper_label()),
+                        color,
+                        dashed: true,
+                        points: paper,
+                    });
+                }
+            }
+            LogPanel {
+                title: match a {
+                    Algorithm::Girl => "GIRL (fast: QP on the cached D; not in the paper)".into(),
+                    Algorithm::GirlPaper => "GIRL (paper-faithful: COBYLA, to convergence)".into(),
+                    _ => a.label().to_string(),
+                },
+                x_label: "episodes N".into(),
+                y_label: "seconds (ours: median; paper: mean)".into(),
+                series,
+            }
         })
         .collect();
-    write_log_panels(
+    write_log_panels_shared_y(
         &out.join("table1"),
-        "Table 1: time from dataset in memory to weights, 5-D LQR, single-threaded",
+        "Table 1: time from dataset in memory to weights, 5-D LQR (ours single-threaded; paper: its 2015 machine)",
         &panels,
     )
 }
@@ -481,8 +533,11 @@ pub fn report_section(
         "ω_E = ({}); {} datasets per N (one timed run each), single-threaded, no other cell \
          of this run running; time = wall clock from dataset in memory to weights (gradient estimation + \
          solve). Measured on: {}. The columns headed **paper** are the paper's Table 1 (mean ± \
-         sd, on the authors' 2015 machine, GIRL through NLopt COBYLA); every other column is \
-         ours.{} Numbers `table1.csv`, every run `table1_runs.csv`, plot `table1.svg/png`.\n",
+         sd, on the authors' 2015 machine, GIRL through NLopt COBYLA capped at 500 evaluations); \
+         every other column is ours. Our paper-faithful GIRL is COBYLA too (docs/method.md §5.3), \
+         run to its step tolerance with a cap of {} evaluations, so its times are times to \
+         convergence; the evaluations column gives the median and largest count per \
+         configuration, and how many runs needed more than the paper's 500.{} Numbers `table1.csv`, every run `table1_runs.csv`, plot `table1.svg/png`.\n",
         cfg.weights
             .iter()
             .map(|w| w.to_string())
@@ -494,6 +549,7 @@ pub fn report_section(
         } else {
             machines.join("; ")
         },
+        cfg.max_evaluations,
         match load {
             Some((lo, hi)) => format!(
                 " The machine's 1-minute load average when the timed cells started was \
@@ -511,7 +567,7 @@ pub fn report_section(
     let has = |a| cfg.algorithms.contains(&a);
     s.push_str(
         "| N | estimator | PGIRL median | PGIRL mean ± sd | **paper** PGIRL | paper-faithful GIRL \
-         median | mean ± sd | evaluations (cap hits) | time per evaluation | **paper** GIRL |\n\
+         median | mean ± sd | evaluations median / max (runs > 500) | time per evaluation | **paper** GIRL |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for &n in &cfg.episodes {
@@ -532,8 +588,11 @@ pub fn report_section(
                 paper(Algorithm::Pgirl),
                 fmt_s(g.and_then(|r| r.median_s)),
                 fmt_mean_sd(g.and_then(|r| r.mean_s), g.and_then(|r| r.sd_s)),
-                g.and_then(|r| r.mean_evaluations)
-                    .map(|v| format!("{v:.0} ({})", g.map_or(0, |r| r.cap_hits)))
+                g.and_then(|r| Some((r.median_evaluations?, r.max_evaluations?)))
+                    .map(|(m, x)| format!(
+                        "{m:.0} / {x:.0} ({})",
+                        g.map_or(0, |r| r.runs_over_paper_cap)
+                    ))
                     .unwrap_or_else(|| "n/a".into()),
                 fmt_s(g.and_then(|r| r.median_s_per_evaluation)),
                 paper(Algorithm::GirlPaper),
@@ -579,7 +638,8 @@ pub fn report_section(
             let _ = writeln!(
                 s,
                 "\n*Paper: PGIRL is faster than GIRL in every configuration, by more than two \
-                 orders of magnitude.* Ours (median paper-faithful GIRL / median PGIRL): from \
+                 orders of magnitude.* Ours (median time to convergence of paper-faithful GIRL / \
+                 median PGIRL): from \
                  {:.0}× (N = {}, {}) to {:.0}× (N = {}, {}); PGIRL is faster in {} and by more \
                  than 100× in {} configurations: {}.",
                 lo.2,
@@ -639,23 +699,42 @@ pub fn report_section(
             worst.episodes,
             worst.estimator.paper_label(),
             if matching < total {
-                ": in the other runs the search stopped (on its spread test, or at the cap) \
-                 away from the QP's optimum, where docs/method.md §5 expects agreement to 1e-6 \
-                 whenever it stopped before the cap; the times above are for the search as \
-                 specified"
+                ": in the other runs the search stopped away from the QP's optimum, where \
+                 docs/method.md §5.5 expects agreement to 1e-6 whenever it stopped before the \
+                 cap: **not confirmed**"
             } else {
-                ""
+                ": **confirmed** (docs/method.md §5.5)"
             }
         );
     }
     let cap: usize = rows.iter().map(|r| r.cap_hits).sum();
     let failures: usize = rows.iter().map(|r| r.failures).sum();
-    if cap > 0 || failures > 0 {
+    let paper: Vec<&Table1Row> = rows
+        .iter()
+        .filter(|r| r.algorithm == Algorithm::GirlPaper)
+        .collect();
+    if !paper.is_empty() {
+        let runs: usize = paper.iter().map(|r| r.runs).sum();
+        let over: usize = paper.iter().map(|r| r.runs_over_paper_cap).sum();
+        let most = paper
+            .iter()
+            .filter_map(|r| r.max_evaluations)
+            .fold(0.0f64, f64::max);
         let _ = writeln!(
             s,
-            "{cap} paper-faithful GIRL runs hit the evaluation cap of {}; {failures} runs failed.",
-            cfg.max_evaluations
+            "Convergence: {cap} of {runs} paper-faithful GIRL runs hit the cap of {} evaluations \
+             ({}); the most evaluations any run used was {most:.0}; {over} runs needed more than \
+             the paper's 500, and would have been stopped short under its cap. {failures} runs \
+             failed.",
+            cfg.max_evaluations,
+            if cap == 0 {
+                "every run stopped on COBYLA's step tolerance"
+            } else {
+                "the other runs stopped on COBYLA's step tolerance"
+            }
         );
+    } else if failures > 0 {
+        let _ = writeln!(s, "{failures} runs failed.");
     }
     s.push('\n');
     s
