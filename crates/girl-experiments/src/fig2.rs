@@ -423,9 +423,25 @@ pub struct PairedDifference {
     pub mean: f64,
     /// Its standard error.
     pub se: f64,
+    /// Pairs compared.
+    pub pairs: usize,
+    /// Whether the two errors agree within 1e-9 on every pair.
+    pub identical: bool,
 }
 
+/// RB, GB and eNAC: the estimators the paper compares for significance.
+const BASELINE_TRIO: [Estimator; 3] = [
+    Estimator::ReinforceBaseline,
+    Estimator::GpomdpBaseline,
+    Estimator::Enac,
+];
+
 impl PairedDifference {
+    /// Whether both estimators are among RB, GB and eNAC.
+    pub fn in_baseline_trio(&self) -> bool {
+        BASELINE_TRIO.contains(&self.first) && BASELINE_TRIO.contains(&self.second)
+    }
+
     /// `mean / se` (0 when both are 0).
     pub fn z(&self) -> f64 {
         if self.se > 0.0 {
@@ -438,16 +454,14 @@ impl PairedDifference {
     }
 }
 
-/// Paired differences among RB, GB and eNAC for every (dimension, episodes, algorithm).
+/// Paired differences between every two estimators for every (dimension, episodes,
+/// algorithm); the significance finding uses those among RB, GB and eNAC
+/// ([`PairedDifference::in_baseline_trio`]), the coincidence finding every pair.
 pub fn paired_baseline_differences(
     cfg: &Fig2Config,
     by_dim: &[(usize, DimCells<'_>)],
 ) -> Vec<PairedDifference> {
-    let trio = [
-        Estimator::ReinforceBaseline,
-        Estimator::GpomdpBaseline,
-        Estimator::Enac,
-    ];
+    let trio = &cfg.estimators;
     let mut out = Vec::new();
     for (dim, cells) in by_dim {
         for &algorithm in &cfg.algorithms {
@@ -475,6 +489,8 @@ pub fn paired_baseline_differences(
                                 second,
                                 mean: s.mean,
                                 se: s.se,
+                                pairs: s.n,
+                                identical: diffs.iter().all(|d| d.abs() <= 1e-9),
                             });
                         }
                     }
@@ -494,7 +510,9 @@ pub fn report_section(cfg: &Fig2Config, rows: &[Fig2Row], paired: &[PairedDiffer
         "Paper's LQR in {} dimensions; per dimension {} expert weight vectors drawn uniformly on \
          the simplex × {} datasets of {} episodes (prefixes for N = {}); the exact expert policy. \
          Entries: mean ± standard error over the (weights, dataset) pairs of ‖ω̂ − ω_E‖_∞. \
-         Figures `fig2{}.svg/png` (log-log; dashed: the estimators without baseline), numbers \
+         Figures `fig2{}.svg/png` (log-log; dashed: the estimators without baseline, plain R \
+         and G, which the paper's Fig. 2b-d leave out; we keep them in every dimension as the \
+         reference the baselines improve on; shaded: ± s.e.), numbers \
          `fig2.csv`, every pair `fig2_pairs.csv`.\n",
         cfg.dims
             .iter()
@@ -618,10 +636,15 @@ fn findings(cfg: &Fig2Config, rows: &[Fig2Row], paired: &[PairedDifference]) -> 
         }
     );
     // Finding 3: no significant difference among RB, GB, eNAC.
+    let coincidences: Vec<&PairedDifference> = paired.iter().filter(|p| p.identical).collect();
+    let paired: Vec<&PairedDifference> = paired.iter().filter(|p| p.in_baseline_trio()).collect();
     if !paired.is_empty() {
         let threshold = 3.0;
-        let mut significant: Vec<&PairedDifference> =
-            paired.iter().filter(|p| p.z().abs() > threshold).collect();
+        let mut significant: Vec<&PairedDifference> = paired
+            .iter()
+            .copied()
+            .filter(|p| p.z().abs() > threshold)
+            .collect();
         significant.sort_by(|a, b| b.z().abs().total_cmp(&a.z().abs()));
         let listed: Vec<String> = significant
             .iter()
@@ -670,6 +693,58 @@ fn findings(cfg: &Fig2Config, rows: &[Fig2Row], paired: &[PairedDifference]) -> 
                     } else {
                         ""
                     }
+                )
+            }
+        );
+    }
+    // Coincidences: two estimators whose errors agree within 1e-9 on every pair.
+    if !coincidences.is_empty() {
+        let list: Vec<String> = coincidences
+            .iter()
+            .map(|p| {
+                format!(
+                    "{}-D {} N = {}: {} and {} ({} pairs)",
+                    p.dim,
+                    p.algorithm.label(),
+                    p.episodes,
+                    p.first.paper_label(),
+                    p.second.paper_label(),
+                    p.pairs
+                )
+            })
+            .collect();
+        let explained = |p: &&PairedDifference| {
+            let pair = [p.first, p.second];
+            pair.contains(&Estimator::Reinforce)
+                && pair.contains(&Estimator::Enac)
+                && p.episodes < p.dim
+        };
+        let unexplained: Vec<&String> = coincidences
+            .iter()
+            .zip(&list)
+            .filter(|(p, _)| !explained(p))
+            .map(|(_, l)| l)
+            .collect();
+        let _ = writeln!(
+            s,
+            "- Identical results (errors equal within 1e-9 on every pair): {}. Where R and eNAC \
+             coincide with fewer episodes than parameters (N < d) this is exact, not a defect: R's Jacobian is \
+             `D = Σ_i g_i r_iᵀ / N = G Rᵀ / N` (`g_i` the episode's score sum, `r_i` its \
+             discounted feature returns), and eNAC's is `D = [Ψ⁺]_{{1..d}} Rᵀ` with `Ψ` the \
+             N × (d + 1) regressors `[g_iᵀ, 1]`; with N < d both `G` and `[Ψ⁺]_{{1..d}}` have \
+             full column rank N, so both give `Dω = 0 ⇔ Rᵀω = 0`: the same null space, hence \
+             the same PGIRL normal and the same GIRL minimizer{}.",
+            list.join("; "),
+            if unexplained.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (not covered by this argument, to be examined: {})",
+                    unexplained
+                        .iter()
+                        .map(|l| l.as_str())
+                        .collect::<Vec<_>>()
+                        .join("; ")
                 )
             }
         );
