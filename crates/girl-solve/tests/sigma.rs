@@ -158,3 +158,32 @@ fn binomial_interval_known_case() {
     // P(X ≥ 19) = 0.0058, P(X ≥ 20) = 0.0027, so the 99 % interval is [3, 19].
     assert_eq!(binomial_interval(200, 0.05, 0.01), (3, 19));
 }
+
+/// girl-gradient's own per-episode GB contributions agree with the independent formula above,
+/// so the calibration holds for what users get from `girl_gradient::gradient_samples`.
+#[test]
+fn girl_gradient_samples_match_the_formula() {
+    let lqr = Lqr::paper(3).unwrap();
+    let policy = lqr.expert_policy(&[0.2, 0.5, 0.3], 1.0).unwrap();
+    let data = lqr.simulate(&policy, 40, 7).unwrap();
+    let ours = gpomdp_baseline_samples(&data, &policy, lqr.gamma());
+    let theirs = girl_gradient::gradient_samples(
+        girl_gradient::Estimator::GpomdpBaseline,
+        &data,
+        &policy,
+        lqr.gamma(),
+    )
+    .unwrap();
+    assert_eq!(theirs.n_samples(), 40);
+    for i in 0..40 {
+        for p in 0..3 {
+            for r in 0..3 {
+                let (a, b) = (ours.get(i, p, r), theirs.get(i, p, r));
+                assert!(
+                    (a - b).abs() < 1e-9 * (1.0 + a.abs()),
+                    "({i},{p},{r}): {a} vs {b}"
+                );
+            }
+        }
+    }
+}
