@@ -1,12 +1,16 @@
-//! `girl jacobian`: the per-feature policy-gradient Jacobian D with its standard errors.
+//! `girl jacobian`: the per-feature policy-gradient Jacobian D with its standard errors
+//! (`girl_gradient::estimate`; JSON: its serialization plus the discount and its source).
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::Args;
-use serde_json::json;
+use girl_gradient::GradientEstimate;
+use serde::Serialize;
 
 use crate::common::{
-    CliResult, check_gamma, format_row, load_demos, load_policy, matrix_rows, parse_estimator,
+    CliError, CliResult, GammaSource, format_row, load_demos, load_policy, matrix_rows,
+    parse_estimator, print_json, print_out, resolve_gamma,
 };
 
 #[derive(Args, Debug)]
@@ -20,51 +24,72 @@ pub(crate) struct JacobianArgs {
     /// Estimator: r, rb, g, gb or enac.
     #[arg(long)]
     pub(crate) estimator: String,
-    /// Discount factor γ in (0, 1].
-    #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
-    pub(crate) gamma: f64,
+    /// Discount factor γ in (0, 1]. Required unless the demonstrations carry it (see `girl fit
+    /// --help`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) gamma: Option<f64>,
     /// Print JSON on stdout.
     #[arg(long)]
     pub(crate) json: bool,
 }
 
+/// `girl jacobian --json` (docs/formats.md).
+#[derive(Serialize)]
+struct JacobianRecord<'a> {
+    #[serde(flatten)]
+    estimate: &'a GradientEstimate,
+    gamma: f64,
+    gamma_source: &'a GammaSource,
+    version: &'static str,
+}
+
 pub(crate) fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
-    check_gamma(a.gamma)?;
+    if let Some(g) = a.gamma {
+        crate::common::check_gamma(g)?;
+    }
     let estimator = parse_estimator(&a.estimator)?;
-    let data = load_demos(&a.demos)?;
-    let built = load_policy(&a.policy, &data)?;
-    let est =
-        with_policy!(&built.policy, p => girl_gradient::estimate(estimator, &data, p, a.gamma))
-            .map_err(|e| format!("{}: {e}", a.demos.display()))?;
+    let demos = load_demos(&a.demos)?;
+    let (gamma, gamma_source) = resolve_gamma(a.gamma, &a.demos, &demos)?;
+    let data = &demos.data;
+    let built = load_policy(&a.policy, data)?;
+    let est = with_policy!(&built.policy, p => girl_gradient::estimate(estimator, data, p, gamma))
+        .map_err(|source| CliError::Gradient {
+            demos: a.demos.display().to_string(),
+            source,
+        })?;
     for w in &est.warnings {
         eprintln!("warning: {w}");
     }
     if a.json {
-        println!(
-            "{}",
-            json!({
-                "jacobian": matrix_rows(&est.jacobian),
-                "stderr": est.stderr.as_ref().map(matrix_rows),
-                "n_episodes": est.n_episodes,
-                "estimator": estimator.short_name(),
-            })
-        );
-    } else {
-        println!(
-            "{} episodes, estimator {}; rows = policy parameters, columns = reward features",
-            est.n_episodes,
-            estimator.short_name()
-        );
-        println!("jacobian:");
-        for row in matrix_rows(&est.jacobian) {
-            println!("{}", format_row(&row));
-        }
-        if let Some(se) = &est.stderr {
-            println!("standard errors:");
-            for row in matrix_rows(se) {
-                println!("{}", format_row(&row));
-            }
+        return print_json(&JacobianRecord {
+            estimate: &est,
+            gamma,
+            gamma_source: &gamma_source,
+            version: env!("CARGO_PKG_VERSION"),
+        });
+    }
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "{} episodes, estimator {}, gamma = {} ({}); rows = policy parameters, columns = reward \
+         features",
+        est.n_episodes,
+        estimator.short_name(),
+        gamma,
+        gamma_source.describe()
+    );
+    if built.fit.is_some() {
+        let _ = writeln!(o, "policy: theta fitted by maximum likelihood");
+    }
+    let _ = writeln!(o, "jacobian:");
+    for row in matrix_rows(&est.jacobian) {
+        let _ = writeln!(o, "{}", format_row(&row));
+    }
+    if let Some(se) = &est.stderr {
+        let _ = writeln!(o, "standard errors:");
+        for row in matrix_rows(se) {
+            let _ = writeln!(o, "{}", format_row(&row));
         }
     }
-    Ok(())
+    print_out(&o)
 }

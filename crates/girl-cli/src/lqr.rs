@@ -51,7 +51,8 @@ impl Objectives {
             Objectives::StateAction if weights.len() != 2 => Err(format!(
                 "--weights has {} entries but --objectives state-action has 2 objectives                  (state cost, action cost)",
                 weights.len()
-            )),
+            )
+            .into()),
             Objectives::StateAction => check_simplex(weights, 2),
         }
     }
@@ -150,7 +151,7 @@ pub(crate) fn build_lqr(
         let zero = Mat::<f64>::zeros(n, n);
         builder = builder.objectives(vec![eye.clone(), zero.clone()], vec![zero, eye]);
     }
-    builder.build().map_err(|e| e.to_string())
+    builder.build().map_err(|e| e.to_string().into())
 }
 
 pub(crate) fn parse_horizon(text: &str) -> CliResult<Horizon> {
@@ -162,7 +163,7 @@ pub(crate) fn parse_horizon(text: &str) -> CliResult<Horizon> {
             .filter(|&h| h > 0)
             .map(Horizon::Finite)
             .ok_or_else(|| {
-                format!("--horizon must be a positive number of steps or 'inf', got '{t}'")
+                format!("--horizon must be a positive number of steps or 'inf', got '{t}'").into()
             }),
     }
 }
@@ -174,7 +175,8 @@ pub(crate) fn lqr_exact(a: &LqrExactArgs) -> CliResult<()> {
             "--gains has {} entries but --dim is {}",
             a.gains.len(),
             a.lqr.dim
-        ));
+        )
+        .into());
     }
     let steps = match horizon {
         Horizon::Finite(t) => t,

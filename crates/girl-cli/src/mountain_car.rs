@@ -51,10 +51,7 @@ pub(crate) struct SimulateMountainCarArgs {
 
 pub(crate) fn replay_command(a: &ReplayArgs) -> CliResult<()> {
     let [p, v] = a.start[..] else {
-        return Err(format!(
-            "--start needs two numbers P,V, got {}",
-            a.start.len()
-        ));
+        return Err(format!("--start needs two numbers P,V, got {}", a.start.len()).into());
     };
     let (positions, velocities, terminated_at) =
         girl_envs::mountain_car::replay((p, v), &a.actions).map_err(|e| e.to_string())?;

@@ -67,7 +67,7 @@ pub(crate) fn simulate_lqr(a: &SimulateLqrArgs) -> CliResult<()> {
     }
     let initial = match a.s0_uniform {
         Some(h) if h > 0.0 && h.is_finite() => InitialState::Uniform { half_width: h },
-        Some(h) => return Err(format!("--s0-uniform must be positive, got {h}")),
+        Some(h) => return Err(format!("--s0-uniform must be positive, got {h}").into()),
         None => InitialState::Fixed(vec![a.lqr.s0; a.lqr.dim]),
     };
     let lqr = build_lqr(&a.lqr, objectives, a.horizon, initial)?;

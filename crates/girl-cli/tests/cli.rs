@@ -183,7 +183,10 @@ fn simulate_then_fit_recovers_the_weights() {
         "{}",
         slow["diagnostics"]
     );
-    assert!(slow["diagnostics"]["evaluations"].as_u64().unwrap() <= 500);
+    assert!(
+        slow["diagnostics"]["evaluations"].as_u64().unwrap()
+            <= slow["diagnostics"]["max_evals"].as_u64().unwrap()
+    );
     for i in 0..2 {
         let (a, b) = (
             fast["weights"][i].as_f64().unwrap(),
@@ -308,6 +311,8 @@ fn bad_policies_and_options_are_clear_errors() {
             &demos,
             "--policy",
             &two_d,
+            "--gamma",
+            "0.9",
             "--estimator",
             "g",
         ]),
@@ -325,6 +330,8 @@ fn bad_policies_and_options_are_clear_errors() {
             &demos,
             "--policy",
             &not_pd,
+            "--gamma",
+            "0.9",
             "--estimator",
             "g",
         ]),
@@ -342,6 +349,8 @@ fn bad_policies_and_options_are_clear_errors() {
             &demos,
             "--policy",
             &broken,
+            "--gamma",
+            "0.9",
             "--estimator",
             "g",
         ]),
@@ -395,6 +404,8 @@ fn bad_policies_and_options_are_clear_errors() {
     assert_fails(
         &girl(&[
             "jacobian",
+            "--gamma",
+            "0.9",
             "--demos",
             &one_episode,
             "--policy",
@@ -577,6 +588,8 @@ fn gibbs_policies_fit_and_reject_non_integral_actions() {
         &policy,
         "--estimator",
         "gb",
+        "--gamma",
+        "0.9",
         "--json",
     ]));
     assert_eq!(jac["jacobian"].as_array().unwrap().len(), 2); // d = (2 − 1) × [1, s]
@@ -594,6 +607,8 @@ fn gibbs_policies_fit_and_reject_non_integral_actions() {
             &policy,
             "--estimator",
             "gb",
+            "--gamma",
+            "0.9",
         ]),
         &["g.json", "episode 0, step 1"],
     );

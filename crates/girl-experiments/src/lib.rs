@@ -29,7 +29,8 @@ pub mod fig3;
 pub mod fig4;
 pub mod grid;
 pub mod plot;
-pub mod policy_file;
+/// The policy-file schema, now in `girl_policy::spec` (kept here under its old name).
+pub use girl_policy::spec as policy_file;
 pub mod provenance;
 pub mod report;
 pub mod shard;

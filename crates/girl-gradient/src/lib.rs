@@ -43,6 +43,8 @@ mod enac;
 mod error;
 mod estimator;
 mod rewards;
+#[cfg(feature = "serde")]
+mod serde_impls;
 mod workspace;
 
 use faer::Mat;

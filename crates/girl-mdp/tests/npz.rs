@@ -43,3 +43,80 @@ fn bad_archives_are_typed_errors() {
         read_demonstrations_npz(std::io::Cursor::new(b"not a zip".to_vec()), "x.npz").unwrap_err();
     assert_eq!(e.kind, FormatErrorKind::Syntax);
 }
+
+/// One `.npy` file (format 1.0, little-endian float64, C order) with the given shape.
+fn npy(shape: &str, values: &[f64]) -> Vec<u8> {
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    for v in values {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    bytes
+}
+
+/// An uncompressed `.npz` (what `np.savez` writes) of the named arrays.
+fn npz(arrays: &[(&str, Vec<u8>)]) -> std::io::Cursor<Vec<u8>> {
+    use std::io::Write;
+    let mut w = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let options =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for (name, bytes) in arrays {
+        w.start_file(format!("{name}.npy"), options).unwrap();
+        w.write_all(bytes).unwrap();
+    }
+    let mut cursor = w.finish().unwrap();
+    cursor.set_position(0);
+    cursor
+}
+
+#[test]
+fn a_scalar_gamma_is_returned_and_checked() {
+    use girl_mdp::formats::read_npz_demonstrations;
+    let episode = |gamma: Option<Vec<u8>>| {
+        let mut arrays = vec![
+            ("obs", npy("(3,)", &[1.0, 0.5, -1.0])),
+            ("acts", npy("(3,)", &[0.1, 0.2, 0.3])),
+            ("phi", npy("(3, 2)", &[-1.0, -2.0, -3.0, -4.0, -5.0, -6.0])),
+            ("episode_starts", npy("(2,)", &[0.0, 2.0])),
+        ];
+        if let Some(g) = gamma {
+            arrays.push(("gamma", g));
+        }
+        read_npz_demonstrations(npz(&arrays), "g.npz")
+    };
+    let d = episode(None).unwrap();
+    assert_eq!(d.gamma, None);
+    assert_eq!(d.dataset.n_episodes(), 2);
+    assert_eq!(episode(Some(npy("()", &[0.95]))).unwrap().gamma, Some(0.95));
+    assert_eq!(episode(Some(npy("(1,)", &[1.0]))).unwrap().gamma, Some(1.0));
+    for (shape, values) in [
+        ("()", vec![0.0]),
+        ("()", vec![1.5]),
+        ("(2,)", vec![0.9, 0.9]),
+    ] {
+        let e = episode(Some(npy(shape, &values))).unwrap_err();
+        assert_eq!(e.kind, FormatErrorKind::Dataset);
+        assert!(e.to_string().contains("gamma"), "{e}");
+        assert!(e.to_string().contains("(0, 1]"), "{e}");
+    }
+    // The dataset-only reader ignores a valid gamma.
+    let arrays = [
+        ("obs", npy("(2,)", &[1.0, 0.5])),
+        ("acts", npy("(2,)", &[0.1, 0.2])),
+        ("phi", npy("(2,)", &[-1.0, -2.0])),
+        ("indices", npy("(0,)", &[])),
+        ("gamma", npy("()", &[0.9])),
+    ];
+    assert_eq!(
+        read_demonstrations_npz(npz(&arrays), "g.npz")
+            .unwrap()
+            .n_episodes(),
+        1
+    );
+}

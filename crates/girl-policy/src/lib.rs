@@ -12,7 +12,10 @@
 //!   ([`GaussianMle`]: weighted, generalized least squares with optional ridge, optionally
 //!   fitting Σ);
 //! - the [`GibbsPolicy`] (softmax over linear preferences with a temperature and a reference
-//!   action) and its penalized MLE by Newton's method ([`GibbsMle`]).
+//!   action) and its penalized MLE by Newton's method ([`GibbsMle`]);
+//! - with the `serde` feature (on by default): the policy-file schema of `docs/formats.md`
+//!   ([`spec`]: JSON ↔ Gaussian/Gibbs policies, θ fitted by MLE when absent) and the
+//!   list-of-rows serialization of matrices shared by the workspace ([`serde_rows`]).
 //!
 //! The fits implement the paper's section "Approximated Expert's Policy Parameters"
 //! (`θ̂ = argmax_θ Π_t π_θ(a_t|s_t)`) with the parameters of `docs/method.md` §7.4 (Gaussian, fixed
@@ -29,6 +32,10 @@ mod gaussian;
 mod gaussian_mle;
 mod gibbs;
 mod gibbs_mle;
+#[cfg(feature = "serde")]
+pub mod serde_rows;
+#[cfg(feature = "serde")]
+pub mod spec;
 
 pub use basis::{
     ActionBlockBasis, GaussianRbfBasis, LinearBasis, MAX_DEFAULT_RANGE_DIM, PolynomialBasis,

@@ -19,6 +19,7 @@ pub const AFFINE_RANK_TOL: f64 = 1e-12;
 
 /// The inradius `ρ̄` of the simplex spanned by the columns of a Jacobian.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Inradius {
     /// `ρ̄`: 0 when the points' affine rank is below `q − 1`; `+∞` for `q = 1` (a single point:
     /// the weights are trivially exact).
@@ -88,21 +89,31 @@ pub fn inradius(d: &Mat<f64>) -> Result<Inradius> {
 }
 
 /// Theorem 2: `sqrt(2(1 − sqrt(1 − (ε̄/ρ̄)²)))` when `ε̄ < ρ̄`, else `√2` (the diameter of the
-/// simplex). Evaluated as `sqrt(2x²/(1 + sqrt(1 − x²)))`, `x = ε̄/ρ̄`, which is exact for small
-/// `x`. `ε̄ = 0` gives 0; `ρ̄ = ∞` (`q = 1`) gives 0.
+/// simplex). Evaluated as `x·sqrt(2/(1 + sqrt(1 − x²)))`, `x = ε̄/ρ̄`, which is exact for small
+/// `x` and does not underflow.
+///
+/// The inradius is looked at first: `ρ̄ = 0` (affinely degenerate gradients) gives `√2` for any
+/// `ε̄`, even 0 — exact but degenerate gradients do not identify the weights. `ε̄ = 0` with
+/// `ρ̄ > 0` gives 0, and so does `ρ̄ = ∞` (`q = 1`, one weight, trivially exact). A NaN input
+/// gives NaN. A bound of 0 is a statement about exact gradients: [`data_driven_bound`] never
+/// reports one for estimated gradients (see [`BoundUnavailable`]).
 pub fn theorem2_bound(epsilon_bar: f64, inradius: f64) -> f64 {
+    if epsilon_bar.is_nan() || inradius.is_nan() {
+        return f64::NAN;
+    }
+    if inradius <= 0.0 || epsilon_bar >= inradius {
+        return std::f64::consts::SQRT_2;
+    }
     if epsilon_bar <= 0.0 {
         return 0.0;
     }
-    if epsilon_bar >= inradius || inradius.is_nan() {
-        return std::f64::consts::SQRT_2;
-    }
     let x = epsilon_bar / inradius;
-    (2.0 * x * x / (1.0 + (1.0 - x * x).sqrt())).sqrt()
+    x * (2.0 / (1.0 + (1.0 - x * x).sqrt())).sqrt()
 }
 
 /// The bound for a Jacobian estimate with per-column error radii.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct ErrorBound {
     /// `ε̄ = max_i ε_i`.
     pub epsilon_bar: f64,
@@ -186,6 +197,141 @@ pub fn data_driven_epsilon(
         .collect()
 }
 
+/// What [`data_driven_bound`] states about `‖ω_E − ω̂‖₂`, with everything it was computed from
+/// (`error_bound` in `girl fit --json`, `docs/formats.md`).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct DataDrivenBound {
+    /// The bound on `‖ω_E − ω̂‖₂`: positive and finite, `√2` when not informative.
+    #[cfg_attr(feature = "serde", serde(rename = "bound_l2"))]
+    pub bound: f64,
+    /// `ε̄ < ρ̄`: the bound is below the trivial `√2`, the diameter of the simplex.
+    pub informative: bool,
+    /// `ε̄ = max_i ε_i`.
+    pub epsilon_bar: f64,
+    /// The data-driven radii `ε_i`, one per kept feature (in the order of the kept features).
+    pub epsilons: Vec<f64>,
+    /// `ρ̄` of the kept columns of `D` (0 when degenerate).
+    pub inradius: f64,
+    /// The kept columns' affine rank is below `k − 1`: `ρ̄ = 0` and the bound is `√2`.
+    pub degenerate: bool,
+    /// The bound holds with probability at least `1 − delta`.
+    pub delta: f64,
+    /// The assumptions under which the bound holds, in words.
+    pub assumptions: &'static str,
+}
+
+/// The assumptions of [`data_driven_bound`], as reported with it.
+pub const DATA_DRIVEN_BOUND_ASSUMPTIONS: &str = "expert optimal for a linear reward in these \
+    features; per-column gradient errors bounded by Markov's inequality with a union bound over \
+    the kept features (docs/method.md §6)";
+
+/// Why [`data_driven_bound`] reports no bound. A bound of 0 or a non-finite one is never
+/// reported: 0 would claim exact weights from estimated gradients.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(
+    feature = "serde",
+    serde(tag = "unavailable", rename_all = "snake_case")
+)]
+#[non_exhaustive]
+pub enum BoundUnavailable {
+    /// The estimator gave no per-episode covariances (one episode; eNAC with `N ≤ rank Ψ`).
+    #[error("no per-episode covariances (too few episodes for this estimator)")]
+    NoCovariance,
+    /// Every data-driven radius is 0: all episodes contribute the same gradient (e.g. every
+    /// state is 0), so the sampling error cannot be estimated.
+    #[error(
+        "every data-driven error radius is 0 (all episodes contribute the same gradient), \
+         so the sampling error cannot be estimated"
+    )]
+    ZeroErrorRadius,
+    /// One feature was kept: its weight is 1 by construction (`ρ̄ = ∞`) and Theorem 2 says
+    /// nothing about the features dropped by pre-processing.
+    #[error("only one feature was kept: its weight is 1 by construction")]
+    SingleFeature,
+    /// `ε̄`, `ρ̄` or the bound is NaN or infinite (e.g. covariances that overflow).
+    #[error("not finite: epsilon_bar = {epsilon_bar}, inradius = {inradius}")]
+    NonFinite {
+        /// `ε̄` (may be NaN or infinite).
+        epsilon_bar: f64,
+        /// `ρ̄` (may be NaN).
+        inradius: f64,
+    },
+    /// The radii or the inradius could not be computed.
+    #[error("{reason}")]
+    Failed {
+        /// The solver error, in words.
+        reason: String,
+    },
+}
+
+/// Theorem 2 with data-driven radii (docs/method.md §6) for the kept columns `d` (`d × k`) of an
+/// estimated Jacobian and their per-episode covariances: `ε_i` from [`data_driven_epsilon`]
+/// at confidence `1 − δ` (a union bound over the `k` kept features), `ρ̄` from [`inradius`],
+/// the bound from [`theorem2_bound`].
+///
+/// Returns [`BoundUnavailable`] instead of a bound that is 0 or not finite, when one feature is
+/// kept, and when the radii or the inradius cannot be computed.
+pub fn data_driven_bound(
+    d: &Mat<f64>,
+    covariances: &[Mat<f64>],
+    n_episodes: usize,
+    delta: f64,
+) -> std::result::Result<DataDrivenBound, BoundUnavailable> {
+    let failed = |e: SolveError| BoundUnavailable::Failed {
+        reason: e.to_string(),
+    };
+    if d.ncols() == 1 {
+        return Err(BoundUnavailable::SingleFeature);
+    }
+    if covariances.len() != d.ncols() {
+        return Err(failed(SolveError::FeatureCountMismatch {
+            what: "covariances",
+            expected: d.ncols(),
+            found: covariances.len(),
+        }));
+    }
+    let epsilons = match data_driven_epsilon(covariances, n_episodes, delta) {
+        Ok(e) => e,
+        Err(SolveError::NonFinite { .. }) => {
+            return Err(BoundUnavailable::NonFinite {
+                epsilon_bar: f64::NAN,
+                inradius: f64::NAN,
+            });
+        }
+        Err(e) => return Err(failed(e)),
+    };
+    let epsilon_bar = epsilons.iter().copied().fold(0.0, f64::max);
+    let rho = inradius(d).map_err(failed)?;
+    if !epsilon_bar.is_finite() || rho.radius.is_nan() {
+        return Err(BoundUnavailable::NonFinite {
+            epsilon_bar,
+            inradius: rho.radius,
+        });
+    }
+    if epsilon_bar <= 0.0 {
+        return Err(BoundUnavailable::ZeroErrorRadius);
+    }
+    let bound = theorem2_bound(epsilon_bar, rho.radius);
+    if !(bound.is_finite() && bound > 0.0) {
+        return Err(BoundUnavailable::NonFinite {
+            epsilon_bar,
+            inradius: rho.radius,
+        });
+    }
+    Ok(DataDrivenBound {
+        bound,
+        informative: epsilon_bar < rho.radius,
+        epsilon_bar,
+        epsilons,
+        inradius: rho.radius,
+        degenerate: rho.degenerate,
+        delta,
+        assumptions: DATA_DRIVEN_BOUND_ASSUMPTIONS,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,6 +361,12 @@ mod tests {
     #[test]
     fn bound_formula() {
         assert_eq!(theorem2_bound(0.0, 1.0), 0.0);
+        // The inradius comes first: degenerate gradients give √2 even with ε̄ = 0.
+        assert_eq!(theorem2_bound(0.0, 0.0), std::f64::consts::SQRT_2);
+        assert!(theorem2_bound(f64::NAN, 1.0).is_nan());
+        assert!(theorem2_bound(0.1, f64::NAN).is_nan());
+        // No underflow for tiny ratios.
+        assert!(theorem2_bound(1e-300, 1e10) > 0.0);
         assert_eq!(theorem2_bound(1.0, 1.0), std::f64::consts::SQRT_2);
         assert_eq!(theorem2_bound(2.0, 0.0), std::f64::consts::SQRT_2);
         let x: f64 = 0.6;
@@ -234,5 +386,47 @@ mod tests {
         assert!((e[1] - (2.0f64 * 1.0 / 5.0).sqrt()).abs() < 1e-15);
         assert!(data_driven_epsilon(&c, 0, 0.05).is_err());
         assert!(data_driven_epsilon(&c, 10, 1.0).is_err());
+    }
+
+    #[test]
+    fn data_driven_bound_never_reports_zero_or_non_finite() {
+        // Segment of length 5 in R²: ρ̄ = 2.5.
+        let d = Mat::from_fn(2, 2, |i, j| [[0.0, 3.0], [0.0, 4.0]][i][j]);
+        let cov = |v: f64| vec![Mat::from_fn(2, 2, |i, j| if i == j { v } else { 0.0 }); 2];
+        // ε_i = √(2·2v/(100·0.05)) = √(0.8 v): v = 1.25 gives ε̄ = 1 < 2.5.
+        let b = data_driven_bound(&d, &cov(1.25), 100, 0.05).unwrap();
+        assert!((b.epsilon_bar - 1.0).abs() < 1e-15);
+        assert!(b.informative && !b.degenerate);
+        assert!((b.bound - theorem2_bound(1.0, 2.5)).abs() < 1e-15);
+        // Zero covariances (every episode identical): no bound, not a bound of 0.
+        assert_eq!(
+            data_driven_bound(&d, &cov(0.0), 100, 0.05),
+            Err(BoundUnavailable::ZeroErrorRadius)
+        );
+        // Zero covariances and a degenerate (zero) Jacobian: still no bound.
+        let zero = Mat::zeros(2, 2);
+        assert_eq!(
+            data_driven_bound(&zero, &cov(0.0), 100, 0.05),
+            Err(BoundUnavailable::ZeroErrorRadius)
+        );
+        // Degenerate gradients with noise: the trivial √2, flagged.
+        let b = data_driven_bound(&zero, &cov(1.0), 100, 0.05).unwrap();
+        assert_eq!(b.bound, std::f64::consts::SQRT_2);
+        assert!(b.degenerate && !b.informative);
+        // Overflowing covariances.
+        assert!(matches!(
+            data_driven_bound(&d, &cov(f64::MAX), 1, 0.05),
+            Err(BoundUnavailable::NonFinite { .. })
+        ));
+        assert!(matches!(
+            data_driven_bound(&d, &cov(f64::INFINITY), 100, 0.05),
+            Err(BoundUnavailable::NonFinite { .. })
+        ));
+        // One kept feature.
+        let one = Mat::from_fn(2, 1, |i, _| i as f64 + 1.0);
+        assert_eq!(
+            data_driven_bound(&one, &cov(1.0)[..1], 100, 0.05),
+            Err(BoundUnavailable::SingleFeature)
+        );
     }
 }

@@ -283,6 +283,7 @@ impl Domain {
 
 /// Why one search stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum SearchTermination {
     /// Nelder–Mead: the spread of `C` over the simplex fell to `≤ spread_tol·max(1, C_best)`.
@@ -332,6 +333,8 @@ pub enum SimplexConstraints {
 
 /// The derivative-free optimizer of the paper-faithful search.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 #[non_exhaustive]
 pub enum Optimizer {
     /// COBYLA (Powell 1994) on `ω` with the domain as constraints, NLopt's stopping rules: the
@@ -345,6 +348,7 @@ pub enum Optimizer {
 
 /// One start of the search.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct StartReport {
     /// The start `z₀`.
     pub start: Vec<f64>,
@@ -363,6 +367,7 @@ pub struct StartReport {
 
 /// Diagnostics of a paper-faithful GIRL solve.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct GeneralGirlDiagnostics {
     /// The optimizer used.
     pub optimizer: Optimizer,
@@ -378,6 +383,7 @@ pub struct GeneralGirlDiagnostics {
 
 /// Output of [`GeneralGirl::solve`].
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct GeneralGirlResult {
     /// The best `ω` (in the domain).
     pub weights: Vec<f64>,

@@ -14,6 +14,8 @@ use crate::{Result, SolveError};
 
 /// The norm `x` of the GIRL objective `(1/y)‖Dω‖_x^y` (docs/method.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum GirlNorm {
     /// `x = 1`: an LP, `min Σ t_p s.t. −t ≤ Dω ≤ t`, `ω ∈ Δ`.
     L1,
@@ -37,6 +39,7 @@ impl GirlNorm {
 
 /// How the solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum GirlTermination {
     /// Optimal, and the minimizer is unique on its face: the exact unregularized face solution
@@ -53,6 +56,7 @@ pub enum GirlTermination {
 
 /// Diagnostics of a linear GIRL solve.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct GirlDiagnostics {
     /// Features kept by pre-processing (original indices, increasing).
     pub kept: Vec<usize>,
@@ -74,6 +78,7 @@ pub struct GirlDiagnostics {
 
 /// Linear GIRL's output.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct GirlResult {
     /// `ω ∈ Δ^{q−1}`, dropped features at 0.
     pub weights: Vec<f64>,
@@ -137,6 +142,11 @@ impl Girl {
     pub fn preprocess_options(mut self, options: PreprocessOptions) -> Self {
         self.preprocess = options;
         self
+    }
+
+    /// The pre-processing tolerances in use.
+    pub(crate) fn preprocess(&self) -> &PreprocessOptions {
+        &self.preprocess
     }
 
     /// The relative regularization of the QP, `δ = delta_rel·tr(G)/k`. Default `1e-12`.

@@ -1,6 +1,11 @@
 //! IRL solvers for gradient inverse reinforcement learning (Pirotta & Restelli, AAAI 2016):
 //! PGIRL, GIRL and the Theorem 2 error bound.
 //!
+//! **Start here:** [`IrlProblem`] — a dataset, the expert's policy, an estimator and `γ` —
+//! solved by a [`Solver`] (PGIRL, fast GIRL or paper-faithful GIRL) into one [`IrlSolution`]:
+//! weights on the simplex, kept and dropped features, `D` with its standard errors, the solver's
+//! diagnostics, the Theorem 2 bound (or why it is unavailable) and the time of each stage.
+//!
 //! What belongs here: everything that turns a policy-gradient Jacobian `D = D_θJ ∈ R^{d×q}`
 //! (or, for GIRL with a general reward, a dataset, a policy, a reward model and an estimator)
 //! into reward weights with diagnostics:
@@ -16,7 +21,10 @@
 //!   asymptotic χ² test ([`chi2`]); [`IntentionClustering`], EM clustering of agents by
 //!   intention on their Σ-GIRL losses;
 //! - the Theorem 2 error bound, docs/method.md §6 ([`inradius`], [`theorem2_bound`], [`error_bound`],
-//!   [`data_driven_epsilon`]).
+//!   [`data_driven_epsilon`], [`data_driven_bound`]).
+//!
+//! With the `serde` feature (on by default) every result and diagnostics type is
+//! `Serialize`, matrices as lists of rows.
 //!
 //! Invariants: this crate performs no I/O, prints nothing and draws no random numbers except
 //! two fixed-seed `ChaCha8Rng` streams, independent of any data seed: the starts of the
@@ -38,6 +46,7 @@ mod lp;
 mod lspi;
 mod pgirl;
 mod preprocess;
+mod problem;
 mod qp;
 mod sigma;
 pub mod simplex;
@@ -48,8 +57,9 @@ pub use baselines::{
     ScirlFit, discounted_feature_counts,
 };
 pub use bound::{
-    AFFINE_RANK_TOL, DEFAULT_CONFIDENCE_DELTA, ErrorBound, Inradius, data_driven_epsilon,
-    error_bound, inradius, theorem2_bound,
+    AFFINE_RANK_TOL, BoundUnavailable, DATA_DRIVEN_BOUND_ASSUMPTIONS, DEFAULT_CONFIDENCE_DELTA,
+    DataDrivenBound, ErrorBound, Inradius, data_driven_bound, data_driven_epsilon, error_bound,
+    inradius, theorem2_bound,
 };
 pub use cluster::{
     ClusterCount, ClusterTermination, ClusteringResult, IntentionAgent, IntentionClustering,
@@ -76,6 +86,7 @@ pub use preprocess::{
     DropReason, DroppedFeature, FeatureSelection, PreprocessOptions, preprocess_dataset,
     preprocess_jacobian,
 };
+pub use problem::{Algorithm, IrlProblem, IrlSolution, Solver, SolverDiagnostics, Timing};
 pub use sigma::{
     ChiSquareTest, SigmaGirl, SigmaGirlResult, SigmaObjective, SigmaStart, SigmaTermination,
     StartOrigin,

@@ -16,6 +16,8 @@ use crate::{Result, SolveError};
 
 /// Which matrix's null space gives the weights (docs/method.md §4 step 4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum PlaneVariant {
     /// The paper's construction: `G = DᵀD`, `X = (k−1) × k` with rows `G_j − G_k`, ω spanning
     /// `Null(X)` (equivalently `Gω ∝ 1`). When `G` is invertible this is the closed form
@@ -48,6 +50,8 @@ pub enum NullSpaceSelection {
 
 /// Which branch of docs/method.md §4 produced the weights.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "serde", serde(tag = "kind", rename_all = "snake_case"))]
 #[non_exhaustive]
 pub enum Branch {
     /// One feature survived pre-processing: `ω = [1]` (§4 step 4, `k = 1`).
@@ -86,6 +90,7 @@ pub enum Branch {
 
 /// Diagnostics of one PGIRL solve (docs/method.md §4 step 7).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct PgirlDiagnostics {
     /// Features kept by pre-processing (original indices, increasing); `k = kept.len()`.
     pub kept: Vec<usize>,
@@ -120,6 +125,7 @@ pub struct PgirlDiagnostics {
 
 /// PGIRL's output: weights on the simplex (length `q`, dropped features at 0) and diagnostics.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct PgirlResult {
     /// `ω ∈ Δ^{q−1}`.
     pub weights: Vec<f64>,
@@ -186,6 +192,11 @@ impl Pgirl {
     pub fn preprocess_options(mut self, options: PreprocessOptions) -> Self {
         self.preprocess = options;
         self
+    }
+
+    /// The pre-processing tolerances in use.
+    pub(crate) fn preprocess(&self) -> &PreprocessOptions {
+        &self.preprocess
     }
 
     /// Sparsest-member search parameters (§4 step 5).

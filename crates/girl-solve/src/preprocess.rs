@@ -14,6 +14,8 @@ use crate::{Result, SolveError};
 
 /// Why a reward feature was removed before solving. Dropped features get weight 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "serde", serde(tag = "rule", rename_all = "snake_case"))]
 #[non_exhaustive]
 pub enum DropReason {
     /// §4 step 2a: the per-step feature column is identically 0 in the data.
@@ -41,24 +43,57 @@ pub enum DropReason {
     /// the lowest index is kept.
     ParallelGradient {
         /// Index (in the original numbering) of the kept column it duplicates.
+        #[cfg_attr(feature = "serde", serde(rename = "duplicate_of"))]
         kept: usize,
         /// The cosine between the two columns.
         cosine: f64,
     },
 }
 
+impl std::fmt::Display for DropReason {
+    /// The rule in words, e.g. "identically 0 in the data".
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DropReason::ZeroInData => f.write_str("identically 0 in the data"),
+            DropReason::ConstantInData { value } => {
+                write!(
+                    f,
+                    "constant ({value}) in the data, with equal-length episodes"
+                )
+            }
+            DropReason::LinearlyDependentInData { residual } => write!(
+                f,
+                "a linear combination of the features kept before it in the data \
+                 (residual {residual:.1e})"
+            ),
+            DropReason::ZeroGradient { relative_norm } => write!(
+                f,
+                "its gradient column is 0 (norm {relative_norm:.1e} of the largest)"
+            ),
+            DropReason::ParallelGradient { kept, cosine } => write!(
+                f,
+                "its gradient column points the same way as feature {kept}'s (cos {cosine:.12})"
+            ),
+        }
+    }
+}
+
 /// One removed feature: its index in the original numbering `0..q` and the rule that removed it.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct DroppedFeature {
     /// 0-based feature index in the caller's numbering.
     pub index: usize,
-    /// The rule of docs/method.md §4 step 2 that removed it.
+    /// The rule of docs/method.md §4 step 2 that removed it (serialized inline: `rule` and its
+    /// numbers next to `index`).
+    #[cfg_attr(feature = "serde", serde(flatten))]
     pub reason: DropReason,
 }
 
 /// Tolerances of docs/method.md §4 step 2. Every field is a named parameter with the spec's value as
 /// its default.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PreprocessOptions {
     /// §4 step 2b: drop column r if `‖D_r‖₂ ≤ zero_gradient_tol·max_s ‖D_s‖₂`. Default `1e-12`.
     pub zero_gradient_tol: f64,
@@ -114,6 +149,7 @@ impl PreprocessOptions {
 /// The outcome of pre-processing: which features are kept (increasing original indices) and
 /// which were dropped, with the reason.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct FeatureSelection {
     /// Kept feature indices, increasing.
     pub kept: Vec<usize>,

@@ -21,6 +21,8 @@ use crate::{Result, SolveError};
 
 /// How the sparsest member was searched (docs/method.md §4 step 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
 pub enum SearchMode {
     /// All `C(k, k−m+1)` supports were evaluated (at most `enumeration_limit`).
     Enumerated,

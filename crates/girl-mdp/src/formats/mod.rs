@@ -6,7 +6,9 @@
 mod npy;
 mod npz;
 pub use npy::{GRADIENTS_ARRAY, GradientArray, read_gradients_npy, read_gradients_npz};
-pub use npz::{NpyArray, parse_npy, read_demonstrations_npz};
+pub use npz::{
+    NpyArray, NpzDemonstrations, parse_npy, read_demonstrations_npz, read_npz_demonstrations,
+};
 
 use std::collections::HashSet;
 use std::fmt;

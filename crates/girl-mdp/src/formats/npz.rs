@@ -181,11 +181,32 @@ fn fortran_to_c(data: &[f64], shape: &[usize]) -> Vec<f64> {
 /// Reads demonstrations from a `.npz` archive with arrays `obs` (`total_steps × n`), `acts`
 /// (`total_steps × m`), `phi` (`total_steps × q`) — 1-D arrays mean dimension 1 — and either
 /// `episode_starts` (N offsets of each episode's first row, starting at 0) or `indices` (the
-/// N−1 split points, as `numpy.split` uses them); optional `terminal` (N booleans).
+/// N−1 split points, as `numpy.split` uses them); optional `terminal` (N booleans). The
+/// dataset only: [`read_npz_demonstrations`] also returns the discount the archive may hold.
 pub fn read_demonstrations_npz<R: Read + Seek>(
     reader: R,
     source: &str,
 ) -> Result<Dataset, FormatError> {
+    read_npz_demonstrations(reader, source).map(|d| d.dataset)
+}
+
+/// The contents of a demonstrations `.npz`: the episodes and, when the archive has a scalar
+/// `gamma` array, the discount they were collected under.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NpzDemonstrations {
+    /// The episodes.
+    pub dataset: Dataset,
+    /// The optional scalar `gamma` (shape `()` or `(1,)`), checked to be in `(0, 1]`.
+    pub gamma: Option<f64>,
+}
+
+/// [`read_demonstrations_npz`] plus the optional scalar `gamma` (e.g.
+/// `np.savez(..., gamma=0.9)`); a `gamma` that is not one number in `(0, 1]` is an error naming
+/// the array.
+pub fn read_npz_demonstrations<R: Read + Seek>(
+    reader: R,
+    source: &str,
+) -> Result<NpzDemonstrations, FormatError> {
     let whole = |kind, msg: String| FormatError {
         location: Location {
             source: source.to_string(),
@@ -233,6 +254,21 @@ pub fn read_demonstrations_npz<R: Read + Seek>(
     let starts = load("episode_starts")?;
     let indices = load("indices")?;
     let terminal = load("terminal")?;
+    let gamma = load("gamma")?
+        .map(|g| match g.data.as_slice() {
+            [v] if g.shape.len() <= 1 && *v > 0.0 && *v <= 1.0 => Ok(*v),
+            _ => Err(npy_err(
+                source,
+                "gamma",
+                FormatErrorKind::Dataset,
+                format!(
+                    "must be one number in (0, 1] (a scalar), found shape {:?} with values {:?}",
+                    g.shape,
+                    &g.data[..g.data.len().min(4)]
+                ),
+            )),
+        })
+        .transpose()?;
 
     let matrix = |a: &NpyArray, name: &str| -> Result<(usize, usize), FormatError> {
         match a.shape.as_slice() {
@@ -340,11 +376,13 @@ pub fn read_demonstrations_npz<R: Read + Seek>(
                 .collect::<Result<Vec<_>, _>>()?
         }
     };
-    Dataset::new(n, m, q, obs.data, acts.data, phi.data, offsets, terminal).map_err(|e| {
-        let kind = match e {
-            MdpError::NonFinite { .. } => FormatErrorKind::NonFinite,
-            _ => FormatErrorKind::Dataset,
-        };
-        whole(kind, e.to_string())
-    })
+    let dataset =
+        Dataset::new(n, m, q, obs.data, acts.data, phi.data, offsets, terminal).map_err(|e| {
+            let kind = match e {
+                MdpError::NonFinite { .. } => FormatErrorKind::NonFinite,
+                _ => FormatErrorKind::Dataset,
+            };
+            whole(kind, e.to_string())
+        })?;
+    Ok(NpzDemonstrations { dataset, gamma })
 }

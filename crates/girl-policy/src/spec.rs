@@ -1,4 +1,6 @@
-//! The policy file (JSON) of `docs/formats.md`.
+//! The policy file (JSON) of `docs/formats.md`: the schema ([`PolicySpec`]) and its
+//! conversion into a Gaussian or Gibbs policy ([`PolicySpec::build`]), fitting θ by maximum
+//! likelihood when the file has none. Behind the `serde` feature.
 //!
 //! ```json
 //! {"kind": "gaussian", "basis": {"kind": "diagonal"}, "theta": [-0.47, -0.70],
@@ -8,10 +10,14 @@
 //! `polynomial` (`degree`), `rbf` (`centers`, `width`). A file without `theta` asks for θ to be
 //! fitted by maximum likelihood from the demonstrations.
 
+use std::io::Read;
+
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use girl_mdp::Dataset;
-use girl_policy::{
+use girl_mdp::{ActionSampler, Dataset};
+
+use crate::{
     CovarianceFit, DifferentiablePolicy, GaussianMle, GaussianPolicy, GaussianRbfBasis, GibbsMle,
     GibbsPolicy, LinearBasis, MeanModel, PolynomialBasis, StateBasisKind,
 };
@@ -101,7 +107,7 @@ pub enum PolicyFileError {
         /// File name.
         source_name: String,
         /// The cause.
-        source: girl_policy::PolicyError,
+        source: crate::PolicyError,
     },
     /// The file asks for something this version does not support yet.
     #[error("{source_name}: {message}")]
@@ -114,12 +120,25 @@ pub enum PolicyFileError {
 }
 
 impl PolicySpec {
-    /// Parses a policy file's contents.
+    /// Parses a policy file's contents; `source_name` (usually the path) prefixes every message.
     pub fn from_json(text: &str, source_name: &str) -> Result<Self, PolicyFileError> {
         serde_json::from_str(text).map_err(|e| PolicyFileError::Schema {
             source_name: source_name.to_string(),
             message: e.to_string(),
         })
+    }
+
+    /// [`from_json`](Self::from_json) from a reader (a file, a buffer).
+    pub fn from_reader<R: Read>(reader: R, source_name: &str) -> Result<Self, PolicyFileError> {
+        serde_json::from_reader(reader).map_err(|e| PolicyFileError::Schema {
+            source_name: source_name.to_string(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The policy file's JSON text (pretty-printed), as `girl simulate` writes `policy.json`.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a policy spec always serializes")
     }
 
     /// Whether θ must be fitted from the demonstrations.
@@ -136,7 +155,7 @@ impl PolicySpec {
             MeanModel::Linear { .. } => BasisSpec::Linear,
             _ => return None,
         };
-        let m = girl_policy::ActionSampler::action_dim(policy);
+        let m = ActionSampler::action_dim(policy);
         let cov = policy.covariance();
         Some(PolicySpec::Gaussian {
             basis,
@@ -302,7 +321,7 @@ impl PolicySpec {
                 }
                 let psi = state_basis(basis)?;
                 let reference = reference.unwrap_or(n_actions.saturating_sub(1));
-                let k = girl_policy::StateBasis::dim(&psi);
+                let k = crate::StateBasis::dim(&psi);
                 let d = n_actions.saturating_sub(1) * k;
                 let given = theta.clone().unwrap_or_else(|| vec![0.0; d]);
                 check_theta(&given, d)?;
@@ -332,7 +351,9 @@ impl PolicySpec {
     }
 }
 
-/// A policy built from a file: continuous (Gaussian) or discrete (Gibbs).
+/// A policy built from a file: continuous (Gaussian) or discrete (Gibbs). It is itself a
+/// [`DifferentiablePolicy`] (each call dispatches to the variant), so it can be handed to the
+/// estimators and solvers directly.
 #[derive(Debug, Clone, PartialEq)]
 pub enum LoadedPolicy {
     /// A Gaussian policy.
@@ -341,8 +362,75 @@ pub enum LoadedPolicy {
     Gibbs(GibbsPolicy),
 }
 
-/// What a maximum-likelihood fit reported.
-#[derive(Debug, Clone, Copy, PartialEq)]
+impl ActionSampler for LoadedPolicy {
+    #[inline]
+    fn state_dim(&self) -> usize {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.state_dim(),
+            LoadedPolicy::Gibbs(p) => p.state_dim(),
+        }
+    }
+
+    #[inline]
+    fn action_dim(&self) -> usize {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.action_dim(),
+            LoadedPolicy::Gibbs(p) => p.action_dim(),
+        }
+    }
+
+    #[inline]
+    fn sample_action<R: Rng + ?Sized>(&self, state: &[f64], rng: &mut R, action: &mut [f64]) {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.sample_action(state, rng, action),
+            LoadedPolicy::Gibbs(p) => p.sample_action(state, rng, action),
+        }
+    }
+}
+
+impl DifferentiablePolicy for LoadedPolicy {
+    #[inline]
+    fn n_params(&self) -> usize {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.n_params(),
+            LoadedPolicy::Gibbs(p) => p.n_params(),
+        }
+    }
+
+    #[inline]
+    fn params(&self) -> &[f64] {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.params(),
+            LoadedPolicy::Gibbs(p) => p.params(),
+        }
+    }
+
+    fn set_params(&mut self, theta: &[f64]) -> crate::Result<()> {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.set_params(theta),
+            LoadedPolicy::Gibbs(p) => p.set_params(theta),
+        }
+    }
+
+    #[inline]
+    fn log_density(&self, state: &[f64], action: &[f64]) -> f64 {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.log_density(state, action),
+            LoadedPolicy::Gibbs(p) => p.log_density(state, action),
+        }
+    }
+
+    #[inline]
+    fn score(&self, state: &[f64], action: &[f64], out: &mut [f64]) {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.score(state, action, out),
+            LoadedPolicy::Gibbs(p) => p.score(state, action, out),
+        }
+    }
+}
+
+/// What a maximum-likelihood fit reported (`policy_fit` in `girl fit --json`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FitInfo {
     /// `Σ_t log π_θ̂(a_t|s_t)`.
     pub log_likelihood: f64,
