@@ -1,8 +1,8 @@
 //! Repository automation.
 //!
 //! `cargo xtask reproduce [EXPERIMENT...] [--quick] [--out DIR] [--seed N] [--shard K/N]`
-//! regenerates the paper's LQR results (Fig. 1, Fig. 2a-d, Table 1, Fig. 3a-c and the estimator
-//! check) into `DIR` (default `results/`): CSV, SVG and PNG files, `cells.jsonl` and
+//! regenerates the paper's results (Fig. 1, Fig. 2a-d, Table 1, Fig. 3a-c, the estimator check
+//! and Fig. 4) into `DIR` (default `results/`): CSV, SVG and PNG files, `cells.jsonl` and
 //! `REPORT.md`. With `--shard K/N` (or inside a SLURM array job) it computes only shard `K` of
 //! `N` into `DIR/shard-K-of-N.jsonl` (append-only, resumable); `cargo xtask reproduce merge
 //! DIR... [--out DIR]` turns a complete set of shard files into the same results as a
@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use girl_experiments::grid::{DEFAULT_SEED, Experiment, GridSpec, run_cells};
 use girl_experiments::provenance::Provenance;
-use girl_experiments::report::{ExtraSection, RunInfo, write_outputs};
+use girl_experiments::report::{RunInfo, write_outputs};
 use girl_experiments::shard::{Shard, merge, run_shard};
 use girl_experiments::{NoProgress, Progress};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -54,7 +54,6 @@ impl Progress for Bar {
 #[derive(Debug)]
 struct Options {
     experiments: Vec<Experiment>,
-    fig4: bool,
     quick: bool,
     out: PathBuf,
     seed: u64,
@@ -67,7 +66,6 @@ struct Options {
 fn parse(args: &[String]) -> Result<Options, String> {
     let mut opts = Options {
         experiments: Vec::new(),
-        fig4: false,
         quick: false,
         out: PathBuf::from("results"),
         seed: DEFAULT_SEED,
@@ -130,11 +128,7 @@ fn parse(args: &[String]) -> Result<Options, String> {
     }
     for p in &positional {
         match p.as_str() {
-            "all" => {
-                opts.experiments.extend(Experiment::ALL);
-                opts.fig4 = true;
-            }
-            "fig4" => opts.fig4 = true,
+            "all" => opts.experiments.extend(Experiment::ALL),
             name => opts.experiments.push(
                 Experiment::from_name(name)
                     .ok_or_else(|| format!("unknown experiment '{name}'"))?,
@@ -143,7 +137,6 @@ fn parse(args: &[String]) -> Result<Options, String> {
     }
     if positional.is_empty() {
         opts.experiments.extend(Experiment::ALL);
-        opts.fig4 = true;
     }
     opts.experiments.sort();
     opts.experiments.dedup();
@@ -223,9 +216,6 @@ fn reproduce(opts: &Options) -> Result<(), String> {
             "when every shard is done: cargo xtask reproduce merge {} --out DIR",
             opts.out.display()
         );
-        if opts.fig4 {
-            eprintln!("Fig. 4 is not sharded: run `cargo xtask reproduce fig4` on one machine");
-        }
         return Ok(());
     }
     let cells: Vec<_> = spec.cells().into_iter().enumerate().collect();
@@ -239,22 +229,12 @@ fn reproduce(opts: &Options) -> Result<(), String> {
             start.elapsed().as_secs_f64()
         );
     }
-    let mut extra_sections = Vec::new();
-    let mut fig4_files = Vec::new();
-    if opts.fig4 {
-        let (section, files) = reproduce_fig4(opts, progress.as_ref())?;
-        extra_sections.push(section);
-        fig4_files = files;
-    }
     let info = RunInfo {
         provenance: vec![provenance],
         elapsed_s: Some(start.elapsed().as_secs_f64()),
         shards: 1,
-        extra_sections,
     };
-    let mut files = write_outputs(&spec, &records, &opts.out, &info).map_err(err)?;
-    files.extend(fig4_files);
-    files.sort();
+    let files = write_outputs(&spec, &records, &opts.out, &info).map_err(err)?;
     eprintln!(
         "done in {:.1} s; wrote {} files into {}:",
         start.elapsed().as_secs_f64(),
@@ -265,31 +245,6 @@ fn reproduce(opts: &Options) -> Result<(), String> {
     Ok(())
 }
 
-/// Fig. 4 (mountain car, docs/method.md §7.5 and §8): runs its own grid (one machine, not sharded)
-/// and writes its CSV/SVG/PNG; returns its report section and files.
-fn reproduce_fig4(
-    opts: &Options,
-    progress: &dyn Progress,
-) -> Result<(ExtraSection, Vec<PathBuf>), String> {
-    let err = |e: girl_experiments::ExperimentError| e.to_string();
-    let grid = if opts.quick {
-        girl_experiments::fig4::Fig4Grid::quick(opts.seed)
-    } else {
-        girl_experiments::fig4::Fig4Grid::full(opts.seed)
-    };
-    let t = Instant::now();
-    let results = girl_experiments::fig4::run(&grid, progress).map_err(err)?;
-    let files = girl_experiments::fig4::write_outputs(&results, &opts.out).map_err(err)?;
-    eprintln!("Fig. 4 in {:.1} s", t.elapsed().as_secs_f64());
-    Ok((
-        ExtraSection {
-            name: "fig4".into(),
-            markdown: girl_experiments::fig4::report_section(&results),
-        },
-        files,
-    ))
-}
-
 fn merge_shards(opts: &Options, inputs: &[PathBuf]) -> Result<(), String> {
     let err = |e: girl_experiments::ExperimentError| e.to_string();
     let merged = merge(inputs).map_err(err)?;
@@ -297,7 +252,6 @@ fn merge_shards(opts: &Options, inputs: &[PathBuf]) -> Result<(), String> {
         provenance: merged.provenance.clone(),
         elapsed_s: None,
         shards: merged.shards,
-        extra_sections: Vec::new(),
     };
     let files = write_outputs(&merged.spec, &merged.records, &opts.out, &info).map_err(err)?;
     eprintln!(

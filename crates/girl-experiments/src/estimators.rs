@@ -19,7 +19,70 @@ use girl_gradient::{Estimator, estimate};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::{Progress, Result};
+use crate::protocol::{Outputs, Protocol};
+use crate::vocabulary::{cell_seed, fixed_expert_weights};
+use crate::{ExperimentError, Progress, Result};
+
+/// The estimator check as a [`Protocol`]: one cell per (dimension, dataset).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EstimatorCheck;
+
+/// An estimator-check cell: dimension, dataset index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EstimatorKey {
+    /// LQR dimension.
+    pub dim: usize,
+    /// Index of the dataset.
+    pub dataset: usize,
+}
+
+impl Protocol for EstimatorCheck {
+    const NAME: &'static str = "estimators";
+    type Config = EstimatorGrid;
+    type Key = EstimatorKey;
+    type Cell = EstimatorCell;
+
+    fn config(seed: u64, quick: bool) -> EstimatorGrid {
+        if quick {
+            EstimatorGrid::quick(seed)
+        } else {
+            EstimatorGrid::full(seed)
+        }
+    }
+
+    fn validate(grid: &EstimatorGrid) -> Result<()> {
+        grid.validate()
+    }
+
+    fn cells(g: &EstimatorGrid) -> Vec<EstimatorKey> {
+        let mut cells = Vec::new();
+        for &dim in &g.dims {
+            for dataset in 0..g.datasets {
+                cells.push(EstimatorKey { dim, dataset });
+            }
+        }
+        cells
+    }
+
+    /// The cell's seed comes from the grid's own seed (`EstimatorGrid::seed`, the master seed
+    /// when built by [`Protocol::config`]).
+    fn run_cell(grid: &EstimatorGrid, _master: u64, k: &EstimatorKey) -> Result<EstimatorCell> {
+        run_cell(grid, k.dim, k.dataset)
+    }
+
+    fn write_outputs(
+        grid: &EstimatorGrid,
+        cells: &[(&EstimatorKey, &EstimatorCell)],
+        out: &std::path::Path,
+    ) -> Result<Outputs> {
+        let cells: Vec<&EstimatorCell> = cells.iter().map(|(_, c)| *c).collect();
+        let rows = summarize_cells(grid, &cells)?;
+        let mut outputs = Outputs::default();
+        outputs.write(out, "estimators.csv", &to_csv(&rows))?;
+        outputs.section = report_section(&rows);
+        Ok(outputs)
+    }
+}
 
 /// The grid of the estimator-accuracy table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +108,22 @@ impl EstimatorGrid {
         }
     }
 
+    /// Checks the grid: dimensions, episode counts and at least 2 datasets.
+    pub fn validate(&self) -> Result<()> {
+        if self.dims.is_empty()
+            || self.dims.contains(&0)
+            || self.episodes.is_empty()
+            || self.episodes.contains(&0)
+            || self.datasets < 2
+        {
+            return Err(ExperimentError::Config(
+                "the estimator grid needs dimensions, episode counts and at least 2 datasets"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+
     /// The reduced grid CI runs: n ∈ {2, 5}, N ∈ {10, 100}, 20 datasets.
     pub fn quick(seed: u64) -> Self {
         Self {
@@ -54,29 +133,6 @@ impl EstimatorGrid {
             seed,
         }
     }
-}
-
-/// The expert weights used for dimension `n`: (0.3, 0.7) in 2-D (docs/method.md §7.1), the Table 1
-/// weights in 5-D (§7.3), uniform otherwise.
-pub fn expert_weights(n: usize) -> Vec<f64> {
-    match n {
-        2 => vec![0.3, 0.7],
-        5 => vec![0.0188, 0.2683, 0.0816, 0.5197, 0.1116],
-        _ => vec![1.0 / n as f64; n],
-    }
-}
-
-/// Seed of one grid cell from the master seed and the cell's random factors (SplitMix64 mixing),
-/// so that results never depend on scheduling.
-pub fn cell_seed(master: u64, factors: &[u64]) -> u64 {
-    let mut z = master;
-    for &f in factors {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_add(f);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-    }
-    z
 }
 
 /// One estimate: `D̂` and its reported standard errors.
@@ -111,7 +167,7 @@ pub struct EstimateRecord {
     /// Episodes (a prefix of the cell's dataset).
     pub episodes: usize,
     /// The estimator.
-    #[serde(with = "crate::grid::estimator_name")]
+    #[serde(with = "crate::vocabulary::estimator_name")]
     pub estimator: Estimator,
     /// `D̂`, row-major.
     pub jacobian: Vec<f64>,
@@ -145,9 +201,9 @@ pub fn run_cell(grid: &EstimatorGrid, dim: usize, k: usize) -> Result<EstimatorC
         .episodes
         .iter()
         .max()
-        .ok_or_else(|| crate::ExperimentError::Config("no episode counts".into()))?;
+        .ok_or_else(|| ExperimentError::Config("no episode counts".into()))?;
     let lqr = Lqr::paper(dim)?;
-    let policy = lqr.expert_policy(&expert_weights(dim), 1.0)?;
+    let policy = lqr.expert_policy(&fixed_expert_weights(dim), 1.0)?;
     let seed = cell_seed(grid.seed, &[dim as u64, k as u64]);
     let data = lqr.simulate(&policy, n_max, seed)?;
     let mut estimates = Vec::new();
@@ -174,7 +230,7 @@ pub fn summarize_cells(
     let mut rows = Vec::new();
     for &dim in &grid.dims {
         let lqr = Lqr::paper(dim)?;
-        let policy = lqr.expert_policy(&expert_weights(dim), 1.0)?;
+        let policy = lqr.expert_policy(&fixed_expert_weights(dim), 1.0)?;
         let exact = lqr.exact_jacobian(&policy, Horizon::Finite(lqr.horizon()))?;
         let enac_target = lqr.enac_target(&policy)?;
         let of_dim: Vec<&EstimatorCell> = cells.iter().copied().filter(|c| c.dim == dim).collect();

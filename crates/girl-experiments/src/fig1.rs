@@ -14,14 +14,70 @@ use girl_gradient::{Estimator, jacobian};
 use girl_solve::Pgirl;
 use serde::{Deserialize, Serialize};
 
-use crate::estimators::cell_seed;
-use crate::grid::{check_episodes, estimator_name};
 use crate::plot::{PALETTE, XyLine, XyPlot, write_xy_plot};
+use crate::protocol::{Outputs, Protocol};
 use crate::stats::{csv_num, linf};
+use crate::vocabulary::cell_seed;
+use crate::vocabulary::{check_episodes, estimator_name};
 use crate::{ExperimentError, Result};
 
 /// Experiment tag of Fig. 1 in cell seeds.
 pub const SEED_TAG: u64 = 0xF1;
+
+/// Fig. 1 as a [`Protocol`]: one cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Fig1;
+
+/// The key of the single Fig. 1 cell (one 1000-episode dataset).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Fig1Key;
+
+impl Protocol for Fig1 {
+    const NAME: &'static str = "fig1";
+    type Config = Fig1Config;
+    type Key = Fig1Key;
+    type Cell = Fig1Cell;
+
+    fn config(_seed: u64, quick: bool) -> Fig1Config {
+        if quick {
+            Fig1Config::quick()
+        } else {
+            Fig1Config::full()
+        }
+    }
+
+    fn validate(config: &Fig1Config) -> Result<()> {
+        config.validate()
+    }
+
+    fn cells(_config: &Fig1Config) -> Vec<Fig1Key> {
+        vec![Fig1Key]
+    }
+
+    fn run_cell(config: &Fig1Config, master: u64, _key: &Fig1Key) -> Result<Fig1Cell> {
+        run_cell(config, master)
+    }
+
+    fn write_outputs(
+        config: &Fig1Config,
+        cells: &[(&Fig1Key, &Fig1Cell)],
+        out: &Path,
+    ) -> Result<Outputs> {
+        let [(_, cell)] = cells else {
+            return Err(ExperimentError::Config(format!(
+                "fig1 has one cell, got {}",
+                cells.len()
+            )));
+        };
+        let (planes, frontier) = to_csv(config, cell);
+        let mut outputs = Outputs::default();
+        outputs.write(out, "fig1.csv", &planes)?;
+        outputs.write(out, "fig1_frontier.csv", &frontier)?;
+        outputs.files.extend(plot(config, cell, out)?);
+        outputs.section = report_section(config, cell);
+        Ok(outputs)
+    }
+}
 
 /// The configuration of Fig. 1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -116,7 +172,10 @@ pub fn run_cell(cfg: &Fig1Config, master: u64) -> Result<Fig1Cell> {
             Ok([w1, j[0], j[1]])
         })
         .collect::<Result<Vec<_>>>()?;
-    let n_max = *cfg.episodes.last().expect("validated");
+    let n_max = *cfg
+        .episodes
+        .last()
+        .ok_or_else(|| ExperimentError::Config("fig1: no episode counts".into()))?;
     let data = lqr.simulate(&expert, n_max, cell_seed(master, &[SEED_TAG]))?;
     let mut planes = Vec::new();
     for &n in &cfg.episodes {

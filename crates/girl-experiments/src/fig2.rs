@@ -12,18 +12,102 @@ use std::path::{Path, PathBuf};
 
 use girl_envs::Lqr;
 use girl_gradient::{Estimator, jacobian};
-use girl_mdp::Dataset;
-use girl_solve::{FeatureSelection, Girl, Pgirl, PreprocessOptions, preprocess_dataset};
+use girl_solve::{PreprocessOptions, preprocess_dataset};
 use serde::{Deserialize, Serialize};
 
-use crate::estimators::cell_seed;
-use crate::grid::{Algorithm, check_episodes, dirichlet_weights, estimator_name, estimator_names};
 use crate::plot::{LogPanel, PALETTE, Point, Series, write_log_panels};
+use crate::protocol::{Outputs, Protocol};
 use crate::stats::{csv_num, linf, summarize};
+use crate::vocabulary::cell_seed;
+use crate::vocabulary::{
+    Algorithm, check_episodes, dirichlet_weights, estimator_color, estimator_name, estimator_names,
+    panel_letter, solve_selected,
+};
 use crate::{ExperimentError, Result};
 
 /// Experiment tag of Fig. 2 in cell seeds.
 pub const SEED_TAG: u64 = 0xF2;
+
+/// Fig. 2 as a [`Protocol`]: one cell per (dimension, weight vector, dataset).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Fig2;
+
+/// A Fig. 2 cell: dimension, weight-vector index, dataset index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Fig2Key {
+    /// LQR dimension.
+    pub dim: usize,
+    /// Index of the expert weight vector.
+    pub weights: usize,
+    /// Index of the dataset for these weights.
+    pub dataset: usize,
+}
+
+impl Protocol for Fig2 {
+    const NAME: &'static str = "fig2";
+    type Config = Fig2Config;
+    type Key = Fig2Key;
+    type Cell = Fig2Cell;
+
+    fn config(_seed: u64, quick: bool) -> Fig2Config {
+        if quick {
+            Fig2Config::quick()
+        } else {
+            Fig2Config::full()
+        }
+    }
+
+    fn validate(config: &Fig2Config) -> Result<()> {
+        config.validate()
+    }
+
+    fn cells(c: &Fig2Config) -> Vec<Fig2Key> {
+        let mut cells = Vec::new();
+        for &dim in &c.dims {
+            for weights in 0..c.weights {
+                for dataset in 0..c.datasets {
+                    cells.push(Fig2Key {
+                        dim,
+                        weights,
+                        dataset,
+                    });
+                }
+            }
+        }
+        cells
+    }
+
+    fn run_cell(config: &Fig2Config, master: u64, k: &Fig2Key) -> Result<Fig2Cell> {
+        run_cell(config, master, k.dim, k.weights, k.dataset)
+    }
+
+    fn write_outputs(
+        config: &Fig2Config,
+        cells: &[(&Fig2Key, &Fig2Cell)],
+        out: &Path,
+    ) -> Result<Outputs> {
+        let by_dim: Vec<(usize, DimCells<'_>)> = config
+            .dims
+            .iter()
+            .map(|&d| {
+                let of_dim = cells
+                    .iter()
+                    .filter(|(k, _)| k.dim == d)
+                    .map(|(k, c)| (k.weights, k.dataset, *c))
+                    .collect();
+                (d, of_dim)
+            })
+            .collect();
+        let rows = aggregate(config, &by_dim);
+        let paired = paired_baseline_differences(config, &by_dim);
+        let mut outputs = Outputs::default();
+        outputs.write(out, "fig2.csv", &to_csv(&rows))?;
+        outputs.write(out, "fig2_pairs.csv", &pairs_csv(&by_dim))?;
+        outputs.files.extend(plot(config, &rows, out)?);
+        outputs.section = report_section(config, &rows, &paired);
+        Ok(outputs)
+    }
+}
 
 /// The configuration of Fig. 2.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -129,52 +213,15 @@ pub fn dataset_seed(master: u64, dim: usize, w: usize, k: usize) -> u64 {
     cell_seed(master, &[SEED_TAG, dim as u64, w as u64, 1, k as u64])
 }
 
-/// Runs PGIRL or fast GIRL on `d`, with the data's feature pre-processing.
-pub(crate) fn solve(
-    algorithm: Algorithm,
-    d: &faer::Mat<f64>,
-    data: &Dataset,
-) -> std::result::Result<Vec<f64>, String> {
-    match algorithm {
-        Algorithm::Pgirl => Pgirl::new()
-            .solve_with_data(d, data)
-            .map(|r| r.weights)
-            .map_err(|e| e.to_string()),
-        Algorithm::Girl => Girl::new()
-            .solve_with_data(d, data)
-            .map(|r| r.weights)
-            .map_err(|e| e.to_string()),
-        Algorithm::GirlPaper => Err("paper-faithful GIRL needs the policy".into()),
-    }
-}
-
-/// [`solve`] with the data's feature selection computed beforehand (once per prefix, shared by
-/// every estimator and algorithm): the same weights as `solve_with_data`.
-pub(crate) fn solve_selected(
-    algorithm: Algorithm,
-    d: &faer::Mat<f64>,
-    selection: &FeatureSelection,
-    n_episodes: usize,
-) -> std::result::Result<Vec<f64>, String> {
-    match algorithm {
-        Algorithm::Pgirl => Pgirl::new()
-            .solve_with_selection(d, selection, Some(n_episodes))
-            .map(|r| r.weights)
-            .map_err(|e| e.to_string()),
-        Algorithm::Girl => Girl::new()
-            .solve_with_selection(d, selection)
-            .map(|r| r.weights)
-            .map_err(|e| e.to_string()),
-        Algorithm::GirlPaper => Err("paper-faithful GIRL needs the policy".into()),
-    }
-}
-
 /// Computes one cell: simulate, then every (episodes, estimator, algorithm).
 pub fn run_cell(cfg: &Fig2Config, master: u64, dim: usize, w: usize, k: usize) -> Result<Fig2Cell> {
     let lqr = Lqr::paper(dim)?;
     let omega_e = expert_weights(master, dim, w);
     let policy = lqr.expert_policy(&omega_e, cfg.expert_std)?;
-    let n_max = *cfg.episodes.last().expect("validated");
+    let n_max = *cfg
+        .episodes
+        .last()
+        .ok_or_else(|| ExperimentError::Config("fig2: no episode counts".into()))?;
     let data = lqr.simulate(&policy, n_max, dataset_seed(master, dim, w, k))?;
     let mut runs = Vec::new();
     for &n in &cfg.episodes {
@@ -334,11 +381,6 @@ pub fn pairs_csv(by_dim: &[(usize, DimCells<'_>)]) -> String {
     s
 }
 
-/// The letter of the panel for the `i`-th dimension (`a`, `b`, …).
-pub fn panel_letter(i: usize) -> char {
-    (b'a' + (i % 26) as u8) as char
-}
-
 /// Writes `fig2{a,b,…}.svg/png` into `out`: one figure per dimension, PGIRL and GIRL side by
 /// side, one curve per estimator with standard-error bars.
 pub fn plot(cfg: &Fig2Config, rows: &[Fig2Row], out: &Path) -> Result<Vec<PathBuf>> {
@@ -386,11 +428,6 @@ pub fn plot(cfg: &Fig2Config, rows: &[Fig2Row], out: &Path) -> Result<Vec<PathBu
         )?);
     }
     Ok(files)
-}
-
-/// Index into [`PALETTE`] of an estimator.
-pub fn estimator_color(e: Estimator) -> usize {
-    Estimator::ALL.iter().position(|&x| x == e).unwrap_or(5)
 }
 
 fn find(rows: &[Fig2Row], dim: usize, n: usize, e: Estimator, a: Algorithm) -> Option<&Fig2Row> {

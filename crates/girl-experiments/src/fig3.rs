@@ -19,11 +19,12 @@ use girl_policy::{
 use girl_solve::{Pgirl, PreprocessOptions, preprocess_dataset};
 use serde::{Deserialize, Serialize};
 
-use crate::estimators::cell_seed;
-use crate::fig2::{estimator_color, panel_letter};
-use crate::grid::{check_episodes, dirichlet_weights, estimator_name, estimator_names};
 use crate::plot::{LogPanel, PALETTE, Point, Series, write_log_panels};
+use crate::protocol::{Outputs, Protocol};
 use crate::stats::{csv_num, linf, summarize};
+use crate::vocabulary::cell_seed;
+use crate::vocabulary::{check_episodes, dirichlet_weights, estimator_name, estimator_names};
+use crate::vocabulary::{estimator_color, panel_letter};
 use crate::{ExperimentError, Result};
 
 /// Experiment tag of Fig. 3 in cell seeds.
@@ -74,6 +75,70 @@ impl PolicyModel {
             PolicyModel::Polynomial3 => MeanModel::features(PolynomialBasis::new(1, 3)?),
             PolicyModel::Rbf5 => MeanModel::features(GaussianRbfBasis::paper_rbf_1d()),
         })
+    }
+}
+
+/// Fig. 3 as a [`Protocol`]: one cell per (weight vector, dataset).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Fig3;
+
+/// A Fig. 3 cell: weight-vector index, dataset index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Fig3Key {
+    /// Index of the expert weight vector.
+    pub weights: usize,
+    /// Index of the dataset for these weights.
+    pub dataset: usize,
+}
+
+impl Protocol for Fig3 {
+    const NAME: &'static str = "fig3";
+    type Config = Fig3Config;
+    type Key = Fig3Key;
+    type Cell = Fig3Cell;
+
+    fn config(_seed: u64, quick: bool) -> Fig3Config {
+        if quick {
+            Fig3Config::quick()
+        } else {
+            Fig3Config::full()
+        }
+    }
+
+    fn validate(config: &Fig3Config) -> Result<()> {
+        config.validate()
+    }
+
+    fn cells(c: &Fig3Config) -> Vec<Fig3Key> {
+        let mut cells = Vec::new();
+        for weights in 0..c.weights {
+            for dataset in 0..c.datasets {
+                cells.push(Fig3Key { weights, dataset });
+            }
+        }
+        cells
+    }
+
+    fn run_cell(config: &Fig3Config, master: u64, k: &Fig3Key) -> Result<Fig3Cell> {
+        run_cell(config, master, k.weights, k.dataset)
+    }
+
+    fn write_outputs(
+        config: &Fig3Config,
+        cells: &[(&Fig3Key, &Fig3Cell)],
+        out: &Path,
+    ) -> Result<Outputs> {
+        let cells: Vec<(usize, usize, &Fig3Cell)> = cells
+            .iter()
+            .map(|(k, c)| (k.weights, k.dataset, *c))
+            .collect();
+        let rows = aggregate(config, &cells);
+        let mut outputs = Outputs::default();
+        outputs.write(out, "fig3.csv", &to_csv(&rows))?;
+        outputs.write(out, "fig3_pairs.csv", &pairs_csv(&cells))?;
+        outputs.files.extend(plot(config, &rows, out)?);
+        outputs.section = report_section(config, &rows);
+        Ok(outputs)
     }
 }
 
@@ -196,7 +261,10 @@ pub fn run_cell(cfg: &Fig3Config, master: u64, w: usize, k: usize) -> Result<Fig
     let omega_e = dirichlet_weights(cell_seed(master, &[SEED_TAG, w as u64, 0]), 2);
     let expert = lqr.expert_policy(&omega_e, cfg.expert_std)?;
     let expert_gain = girl_policy::DifferentiablePolicy::params(&expert)[0];
-    let n_max = *cfg.episodes.last().expect("validated");
+    let n_max = *cfg
+        .episodes
+        .last()
+        .ok_or_else(|| ExperimentError::Config("fig3: no episode counts".into()))?;
     let data = lqr.simulate(
         &expert,
         n_max,

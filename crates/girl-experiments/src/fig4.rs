@@ -30,8 +30,11 @@
 //!
 //! Reported per method and budget: the mean over repetitions of the per-repetition mean steps,
 //! its standard error across repetitions, and the success rate (mean ± standard error across
-//! repetitions). Cells run in parallel with rayon and are collected in cell order; nothing
-//! depends on scheduling.
+//! repetitions).
+//!
+//! A grid cell ([`Fig4`], the [`Protocol`]) is one repetition: its data, its reference lines and
+//! every budget (the budgets in parallel with rayon, collected in budget order), so Fig. 4 shards
+//! and merges like the LQR experiments; nothing depends on scheduling.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -54,15 +57,17 @@ use girl_solve::{
     discounted_feature_counts, expert_feature_expectations,
 };
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
-use crate::estimators::cell_seed;
+use crate::protocol::{Outputs, Protocol};
+use crate::vocabulary::cell_seed;
 use crate::{ExperimentError, Progress, Result};
 
 /// The paper's budgets of expert transitions (docs/method.md §7.5).
 pub const FIG4_BUDGETS: [usize; 6] = [10, 30, 100, 300, 1000, 3000];
 
 /// Every setting of the experiment with docs/method.md §8's value as default.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fig4Settings {
     /// Discount `γ` (0.9).
     pub gamma: f64,
@@ -101,7 +106,7 @@ impl Default for Fig4Settings {
 }
 
 /// The grid of Fig. 4.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fig4Grid {
     /// Budgets of expert transitions, increasing.
     pub budgets: Vec<usize>,
@@ -140,7 +145,9 @@ impl Fig4Grid {
         }
     }
 
-    fn check(&self) -> Result<()> {
+    /// Checks the grid: increasing positive budgets, at least one repetition, a discount in
+    /// `(0, 1)`, an expert ε in `[0, 1]` and positive sizes.
+    pub fn validate(&self) -> Result<()> {
         let s = &self.parameters;
         if self.budgets.is_empty() || self.budgets.contains(&0) || self.repetitions == 0 {
             return Err(ExperimentError::Config(
@@ -174,7 +181,8 @@ impl Fig4Grid {
 }
 
 /// The IRL methods of Fig. 4, in plotting order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Fig4Method {
     /// PGIRL (GB) with the paper's sparsest null-space member (§4 step 5).
     PgirlSparsest,
@@ -185,6 +193,7 @@ pub enum Fig4Method {
     /// CSI (Klein et al. 2013).
     Csi,
     /// Relative-entropy IRL (Boularias et al. 2011).
+    #[serde(rename = "reirl")]
     RelativeEntropyIrl,
     /// The large-margin classifier (behavioural cloning).
     Classifier,
@@ -234,7 +243,7 @@ impl Fig4Method {
 }
 
 /// Steps to goal of one policy from the evaluation starts.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     /// Mean steps (failures count the cap).
     pub mean_steps: f64,
@@ -244,8 +253,8 @@ pub struct Evaluation {
     pub success_rate: f64,
 }
 
-/// One method in one cell.
-#[derive(Debug, Clone, PartialEq)]
+/// One method at one budget of one repetition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MethodOutcome {
     /// The method.
     pub method: Fig4Method,
@@ -264,13 +273,15 @@ pub struct MethodOutcome {
     /// The recovered reward weights (length 49 for state rewards, 150 for CSI, θ̄ for the
     /// classifier).
     pub reward_weights: Vec<f64>,
-    /// Wall-clock seconds for this method in this cell (IRL + LSPI + evaluation); not part of
-    /// the reproducible results.
+    /// Wall-clock seconds for this method at this budget (IRL + LSPI + evaluation); a
+    /// measurement, not part of the reproducible results, so it is not written to shard files
+    /// or `cells.jsonl` (read back as 0).
+    #[serde(skip)]
     pub seconds: f64,
 }
 
-/// One cell `(budget, repetition)`.
-#[derive(Debug, Clone, PartialEq)]
+/// One budget of one repetition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fig4Cell {
     /// Expert transitions.
     pub budget: usize,
@@ -285,7 +296,7 @@ pub struct Fig4Cell {
 }
 
 /// The reference lines of one repetition.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fig4Reference {
     /// Repetition index.
     pub repetition: usize,
@@ -349,16 +360,84 @@ pub struct Fig4Row {
 pub struct Fig4Results {
     /// The grid that ran.
     pub grid: Fig4Grid,
-    /// Cells in order: budget-major, then repetition.
+    /// The (budget, repetition) results in order: budget-major, then repetition.
     pub cells: Vec<Fig4Cell>,
     /// Reference lines, one per repetition.
     pub references: Vec<Fig4Reference>,
     /// The summary rows: every method at every budget, then the references.
     pub summary: Vec<Fig4Row>,
-    /// Wall-clock seconds of the whole run.
-    pub elapsed_seconds: f64,
-    /// Worker threads used.
-    pub threads: usize,
+}
+
+/// Fig. 4 as a [`Protocol`]: one cell per repetition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Fig4;
+
+/// A Fig. 4 cell: the repetition index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Fig4Key {
+    /// Repetition index.
+    pub repetition: usize,
+}
+
+/// The output of one Fig. 4 cell: a repetition's reference lines and every budget.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fig4Repetition {
+    /// The reference lines.
+    pub reference: Fig4Reference,
+    /// One result per budget, in [`Fig4Grid::budgets`] order.
+    pub budgets: Vec<Fig4Cell>,
+}
+
+impl Protocol for Fig4 {
+    const NAME: &'static str = "fig4";
+    type Config = Fig4Grid;
+    type Key = Fig4Key;
+    type Cell = Fig4Repetition;
+
+    fn config(seed: u64, quick: bool) -> Fig4Grid {
+        if quick {
+            Fig4Grid::quick(seed)
+        } else {
+            Fig4Grid::full(seed)
+        }
+    }
+
+    fn validate(grid: &Fig4Grid) -> Result<()> {
+        grid.validate()
+    }
+
+    fn cells(grid: &Fig4Grid) -> Vec<Fig4Key> {
+        (0..grid.repetitions)
+            .map(|repetition| Fig4Key { repetition })
+            .collect()
+    }
+
+    /// The repetition's seed comes from the grid's own seed ([`Fig4Grid::seed`], the master
+    /// seed when built by [`Protocol::config`]).
+    fn run_cell(grid: &Fig4Grid, _master: u64, key: &Fig4Key) -> Result<Fig4Repetition> {
+        run_repetition(grid, key.repetition)
+    }
+
+    fn write_outputs(
+        grid: &Fig4Grid,
+        cells: &[(&Fig4Key, &Fig4Repetition)],
+        out: &Path,
+    ) -> Result<Outputs> {
+        let repetitions: Vec<&Fig4Repetition> = cells.iter().map(|(_, c)| *c).collect();
+        let results = results(grid, &repetitions)?;
+        Ok(Outputs {
+            files: write_outputs(&results, out)?,
+            section: report_section(&results),
+        })
+    }
+
+    fn strip_timings(cell: &mut Fig4Repetition) {
+        for b in &mut cell.budgets {
+            for m in &mut b.methods {
+                m.seconds = 0.0;
+            }
+        }
+    }
 }
 
 /// The data of one repetition shared by all of its cells.
@@ -432,7 +511,10 @@ fn repetition_data(grid: &Fig4Grid, rep: usize) -> Result<(RepetitionData, Fig4R
     let demo_car = MountainCar::paper();
     let valley = MountainCar::paper().with_start(StartDistribution::VALLEY);
     let expert = MountainCarExpert::new(s.expert_epsilon)?;
-    let max_budget = *grid.budgets.last().expect("checked non-empty");
+    let max_budget = *grid
+        .budgets
+        .last()
+        .ok_or_else(|| ExperimentError::Config("fig4: no budgets".into()))?;
     let expert_stream = demo_car.expert_demonstrations(
         &expert,
         max_budget,
@@ -519,7 +601,12 @@ fn solve_and_evaluate<R: Reward + ?Sized>(
     Ok(())
 }
 
-fn run_cell(grid: &Fig4Grid, data: &RepetitionData, budget: usize, rep: usize) -> Result<Fig4Cell> {
+fn run_budget(
+    grid: &Fig4Grid,
+    data: &RepetitionData,
+    budget: usize,
+    rep: usize,
+) -> Result<Fig4Cell> {
     let s = &grid.parameters;
     let cap = s.evaluation_cap;
     girl_solve::clear_simd_upper_state();
@@ -621,45 +708,61 @@ fn run_cell(grid: &Fig4Grid, data: &RepetitionData, budget: usize, rep: usize) -
     })
 }
 
-/// Runs the grid (module documentation): repetition data in parallel, then every
-/// `(budget, repetition)` cell in parallel, collected in cell order.
-pub fn run(grid: &Fig4Grid, progress: &dyn Progress) -> Result<Fig4Results> {
-    grid.check()?;
-    let start = Instant::now();
-    let reps = grid.repetitions;
-    progress.start((reps + reps * grid.budgets.len()) as u64);
-    let prepared: Vec<(RepetitionData, Fig4Reference)> = (0..reps)
-        .into_par_iter()
-        .map(|rep| {
-            let r = repetition_data(grid, rep);
-            progress.tick();
-            r
-        })
-        .collect::<Result<_>>()?;
-    let cells_index: Vec<(usize, usize)> = grid
+/// Computes repetition `rep` (one grid cell): its data and reference lines, then every budget
+/// (in parallel, collected in budget order).
+pub fn run_repetition(grid: &Fig4Grid, rep: usize) -> Result<Fig4Repetition> {
+    grid.validate()?;
+    let (data, reference) = repetition_data(grid, rep)?;
+    let budgets = grid
         .budgets
+        .par_iter()
+        .map(|&budget| run_budget(grid, &data, budget, rep))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Fig4Repetition { reference, budgets })
+}
+
+/// The results from every repetition (in repetition order): the (budget, repetition) results
+/// budget-major, the reference lines and the summary.
+pub fn results(grid: &Fig4Grid, repetitions: &[&Fig4Repetition]) -> Result<Fig4Results> {
+    if let Some(r) = repetitions
         .iter()
-        .flat_map(|&b| (0..reps).map(move |r| (b, r)))
+        .find(|r| r.budgets.len() != grid.budgets.len())
+    {
+        return Err(ExperimentError::Config(format!(
+            "fig4: repetition {} has {} budgets, the grid {}",
+            r.reference.repetition,
+            r.budgets.len(),
+            grid.budgets.len()
+        )));
+    }
+    let cells: Vec<Fig4Cell> = (0..grid.budgets.len())
+        .flat_map(|b| repetitions.iter().map(move |r| r.budgets[b].clone()))
         .collect();
-    let cells: Vec<Fig4Cell> = cells_index
-        .into_par_iter()
-        .map(|(budget, rep)| {
-            let c = run_cell(grid, &prepared[rep].0, budget, rep);
-            progress.tick();
-            c
-        })
-        .collect::<Result<_>>()?;
-    progress.finish();
-    let references: Vec<Fig4Reference> = prepared.into_iter().map(|(_, r)| r).collect();
+    let references: Vec<Fig4Reference> = repetitions.iter().map(|r| r.reference.clone()).collect();
     let summary = summarize(grid, &cells, &references);
     Ok(Fig4Results {
         grid: grid.clone(),
         cells,
         references,
         summary,
-        elapsed_seconds: start.elapsed().as_secs_f64(),
-        threads: rayon::current_num_threads(),
     })
+}
+
+/// Runs the whole grid on this machine (the repetitions in parallel, collected in order) and
+/// aggregates it; `cargo xtask reproduce` runs the same cells through the grid instead.
+pub fn run(grid: &Fig4Grid, progress: &dyn Progress) -> Result<Fig4Results> {
+    grid.validate()?;
+    progress.start(grid.repetitions as u64);
+    let repetitions = (0..grid.repetitions)
+        .into_par_iter()
+        .map(|rep| {
+            let r = run_repetition(grid, rep);
+            progress.tick();
+            r
+        })
+        .collect::<Result<Vec<_>>>()?;
+    progress.finish();
+    results(grid, &repetitions.iter().collect::<Vec<_>>())
 }
 
 fn summarize(grid: &Fig4Grid, cells: &[Fig4Cell], refs: &[Fig4Reference]) -> Vec<Fig4Row> {
@@ -888,14 +991,12 @@ pub fn report_section(results: &Fig4Results) -> String {
         "Average steps to the goal (greedy policy of LSPI on each recovered reward; the classifier \
          is evaluated directly) from {} valley starts per repetition, capped at {} (a failure \
          counts {}), mean ± standard error over {} repetitions; success rate in parentheses. \
-         Budgets are expert transitions. Seed {}; {:.1} s on {} threads.\n",
+         Budgets are expert transitions. Seed {}.\n",
         g.parameters.evaluation_starts,
         g.parameters.evaluation_cap,
         g.parameters.evaluation_cap,
         g.repetitions,
-        g.seed,
-        results.elapsed_seconds,
-        results.threads
+        g.seed
     );
     let _ = write!(s, "| method |");
     for b in &g.budgets {

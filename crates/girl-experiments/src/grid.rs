@@ -1,26 +1,30 @@
-//! The declarative grid of a reproduction run: which experiments, their sizes, and the cells in a
-//! stable order.
+//! The declarative grid of a reproduction run: which experiments, their configurations, and
+//! their cells in a stable order.
 //!
-//! A **cell** is the unit of work and of randomness: one simulated dataset (generated once at the
-//! largest episode count; smaller counts use its prefixes) together with everything computed
-//! from it (every estimator, algorithm and prefix). Its seed comes from the master seed and the
-//! cell's random factors only (experiment tag, dimension, weight-vector index, dataset index:
-//! [`cell_seed`](crate::estimators::cell_seed)), never from its position in the schedule, so a
+//! Every experiment implements [`Protocol`]; the `experiments!` list below is the one place
+//! that names them, and generates [`Experiment`], the fields of [`GridSpec`], [`CellKey`] and
+//! [`CellOutput`] from it. Everything else here, in [`shard`](crate::shard) and in
+//! [`report`](crate::report) is written once, against the trait.
+//!
+//! A **cell** is the unit of work and of randomness (see [`Protocol`]): its seed comes from the
+//! master seed and the cell's random factors only
+//! ([`cell_seed`](crate::vocabulary::cell_seed)), never from its position in the schedule, so a
 //! cell's result is the same whatever the thread count, the sharding or the set of experiments
 //! selected.
 //!
-//! Cells are numbered by their position in [`GridSpec::cells`]. [`run_cells`] runs them in
-//! parallel with rayon and returns the records in cell order; cells that measure time
-//! ([`CellKey::exclusive`], Table 1) run afterwards one at a time on the calling thread, so that
-//! nothing else competes with them.
+//! Cells are numbered by their position in [`GridSpec::cells`]: experiments in report order,
+//! then each experiment's own order. [`run_cells`] runs them in parallel with rayon and returns
+//! the records in cell order; cells that measure time ([`Protocol::TIMED`], Table 1) run
+//! afterwards one at a time on the calling thread, so that nothing else competes with them.
 
 use std::sync::Mutex;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::protocol::{Outputs, Protocol};
 use crate::{ExperimentError, Progress, Result};
-use crate::{estimators, fig1, fig2, fig3, table1};
+use crate::{estimators, fig1, fig2, fig3, fig4, table1};
 
 /// Version of the cell-record format; part of every grid fingerprint.
 pub const FORMAT_VERSION: u32 = 1;
@@ -28,129 +32,194 @@ pub const FORMAT_VERSION: u32 = 1;
 /// The default master seed of `cargo xtask reproduce`.
 pub const DEFAULT_SEED: u64 = 2016;
 
-/// One experiment of the paper (or the extra estimator check).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Experiment {
+/// Generates the registry of experiments from one list of `field: Variant => Type` (the field of
+/// [`GridSpec`], the variant of [`Experiment`], [`CellKey`] and [`CellOutput`], the
+/// [`Protocol`] implementation). The field name, the lowercase variant and `Type::NAME` agree
+/// (a test checks it): they are the command-line name and the JSON tag.
+macro_rules! experiments {
+    ($($(#[$doc:meta])* $field:ident: $variant:ident => $ty:ty,)+) => {
+        /// One experiment of the paper (or the extra estimator check), in report order.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+        #[serde(rename_all = "lowercase")]
+        pub enum Experiment {
+            $($(#[$doc])* $variant,)+
+        }
+
+        impl Experiment {
+            /// Every experiment, in report order.
+            pub const ALL: &'static [Experiment] = &[$(Experiment::$variant,)+];
+
+            /// The command-line name ([`Protocol::NAME`]).
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Experiment::$variant => <$ty as Protocol>::NAME,)+
+                }
+            }
+        }
+
+        /// Everything that determines a run's results: the master seed and each selected
+        /// experiment's configuration. Serialized into every shard file; its
+        /// [`fingerprint`](Self::fingerprint) identifies the grid.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct GridSpec {
+            /// [`FORMAT_VERSION`] of the records.
+            pub format: u32,
+            /// Master seed.
+            pub seed: u64,
+            /// Whether this is the reduced (`--quick`) grid.
+            pub quick: bool,
+            $(
+                $(#[$doc])*
+                /// Its configuration, if selected.
+                pub $field: Option<<$ty as Protocol>::Config>,
+            )+
+        }
+
+        impl GridSpec {
+            /// The paper's grid (`quick = false`) or the reduced CI grid (`quick = true`) for the
+            /// selected `experiments`, with master seed `seed`.
+            pub fn new(experiments: &[Experiment], seed: u64, quick: bool) -> Self {
+                Self {
+                    format: FORMAT_VERSION,
+                    seed,
+                    quick,
+                    $($field: experiments
+                        .contains(&Experiment::$variant)
+                        .then(|| <$ty as Protocol>::config(seed, quick)),)+
+                }
+            }
+
+            /// The selected experiments, in report order.
+            pub fn experiments(&self) -> Vec<Experiment> {
+                let mut v = Vec::new();
+                $(if self.$field.is_some() {
+                    v.push(Experiment::$variant);
+                })+
+                v
+            }
+
+            fn validate_experiments(&self) -> Result<()> {
+                $(if let Some(c) = &self.$field {
+                    <$ty as Protocol>::validate(c)?;
+                })+
+                Ok(())
+            }
+
+            /// Every cell, in the stable order that numbers them: experiments in report order,
+            /// then the experiment's own order ([`Protocol::cells`]).
+            pub fn cells(&self) -> Vec<CellKey> {
+                let mut cells = Vec::new();
+                $(if let Some(c) = &self.$field {
+                    cells.extend(<$ty as Protocol>::cells(c).into_iter().map(CellKey::$variant));
+                })+
+                cells
+            }
+        }
+
+        /// The identity of one cell: its experiment and its [key](Protocol::Key).
+        #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+        #[serde(tag = "experiment", rename_all = "lowercase")]
+        pub enum CellKey {
+            $($(#[$doc])* $variant(<$ty as Protocol>::Key),)+
+        }
+
+        impl CellKey {
+            /// The experiment the cell belongs to.
+            pub fn experiment(&self) -> Experiment {
+                match self {
+                    $(CellKey::$variant(_) => Experiment::$variant,)+
+                }
+            }
+
+            /// Whether the cell measures wall-clock time and must run alone
+            /// ([`Protocol::TIMED`]).
+            pub fn exclusive(&self) -> bool {
+                match self {
+                    $(CellKey::$variant(_) => <$ty as Protocol>::TIMED,)+
+                }
+            }
+        }
+
+        /// What one cell computed.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(tag = "experiment", content = "data", rename_all = "lowercase")]
+        pub enum CellOutput {
+            $($(#[$doc])* $variant(<$ty as Protocol>::Cell),)+
+        }
+
+        impl CellOutput {
+            /// The experiment that computed it.
+            pub fn experiment(&self) -> Experiment {
+                match self {
+                    $(CellOutput::$variant(_) => Experiment::$variant,)+
+                }
+            }
+
+            /// Clears its measurements of this run ([`Protocol::strip_timings`]).
+            pub fn strip_timings(&mut self) {
+                match self {
+                    $(CellOutput::$variant(c) => <$ty as Protocol>::strip_timings(c),)+
+                }
+            }
+        }
+
+        /// Computes one cell of `spec`: an error if the cell's experiment is not in `spec`, its
+        /// configuration is invalid, or the key is not one of its cells.
+        pub fn run_cell(spec: &GridSpec, key: &CellKey) -> Result<CellOutput> {
+            match key {
+                $(CellKey::$variant(k) => {
+                    run_typed::<$ty>(spec.$field.as_ref(), spec.seed, k).map(CellOutput::$variant)
+                })+
+            }
+        }
+
+        /// Writes every selected experiment's outputs from the complete, ordered `records`;
+        /// returns them in report order.
+        pub(crate) fn write_experiments(
+            spec: &GridSpec,
+            records: &[CellRecord],
+            out: &std::path::Path,
+        ) -> Result<Vec<Outputs>> {
+            let mut outputs = Vec::new();
+            $(if let Some(c) = &spec.$field {
+                let cells: Vec<_> = records
+                    .iter()
+                    .filter_map(|r| match (&r.key, &r.output) {
+                        (CellKey::$variant(k), CellOutput::$variant(o)) => Some((k, o)),
+                        _ => None,
+                    })
+                    .collect();
+                outputs.push(<$ty as Protocol>::write_outputs(c, &cells, out)?);
+            })+
+            Ok(outputs)
+        }
+    };
+}
+
+experiments! {
     /// Fig. 1, docs/method.md §7.1.
-    Fig1,
+    fig1: Fig1 => fig1::Fig1,
     /// Fig. 2a-d, §7.2.
-    Fig2,
+    fig2: Fig2 => fig2::Fig2,
     /// Table 1, §7.3.
-    Table1,
+    table1: Table1 => table1::Table1,
     /// Fig. 3a-c, §7.4.
-    Fig3,
+    fig3: Fig3 => fig3::Fig3,
     /// The estimator-accuracy table (not in the paper).
-    Estimators,
+    estimators: Estimators => estimators::EstimatorCheck,
+    /// Fig. 4 (mountain car), §7.5 and §8.
+    fig4: Fig4 => fig4::Fig4,
 }
 
 impl Experiment {
-    /// Every experiment, in report order.
-    pub const ALL: [Experiment; 5] = [
-        Experiment::Fig1,
-        Experiment::Fig2,
-        Experiment::Table1,
-        Experiment::Fig3,
-        Experiment::Estimators,
-    ];
-
-    /// The command-line name (`fig1`, `fig2`, `table1`, `fig3`, `estimators`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Experiment::Fig1 => "fig1",
-            Experiment::Fig2 => "fig2",
-            Experiment::Table1 => "table1",
-            Experiment::Fig3 => "fig3",
-            Experiment::Estimators => "estimators",
-        }
-    }
-
     /// The experiment called `name`, if any.
     pub fn from_name(name: &str) -> Option<Experiment> {
-        Experiment::ALL.into_iter().find(|e| e.name() == name)
+        Experiment::ALL.iter().copied().find(|e| e.name() == name)
     }
-}
-
-/// Everything that determines a run's results: the master seed and each selected experiment's
-/// configuration. Serialized into every shard file; its [`fingerprint`](Self::fingerprint)
-/// identifies the grid.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GridSpec {
-    /// [`FORMAT_VERSION`] of the records.
-    pub format: u32,
-    /// Master seed.
-    pub seed: u64,
-    /// Whether this is the reduced (`--quick`) grid.
-    pub quick: bool,
-    /// Fig. 1, if selected.
-    pub fig1: Option<fig1::Fig1Config>,
-    /// Fig. 2, if selected.
-    pub fig2: Option<fig2::Fig2Config>,
-    /// Table 1, if selected.
-    pub table1: Option<table1::Table1Config>,
-    /// Fig. 3, if selected.
-    pub fig3: Option<fig3::Fig3Config>,
-    /// The estimator-accuracy table, if selected.
-    pub estimators: Option<estimators::EstimatorGrid>,
 }
 
 impl GridSpec {
-    /// The paper's grid (`quick = false`) or the reduced CI grid (`quick = true`) for the
-    /// selected `experiments`, with master seed `seed`.
-    pub fn new(experiments: &[Experiment], seed: u64, quick: bool) -> Self {
-        let has = |e| experiments.contains(&e);
-        fn pick<T>(quick: bool, full: fn() -> T, reduced: fn() -> T) -> T {
-            if quick { reduced() } else { full() }
-        }
-        Self {
-            format: FORMAT_VERSION,
-            seed,
-            quick,
-            fig1: has(Experiment::Fig1)
-                .then(|| pick(quick, fig1::Fig1Config::full, fig1::Fig1Config::quick)),
-            fig2: has(Experiment::Fig2)
-                .then(|| pick(quick, fig2::Fig2Config::full, fig2::Fig2Config::quick)),
-            table1: has(Experiment::Table1).then(|| {
-                pick(
-                    quick,
-                    table1::Table1Config::full,
-                    table1::Table1Config::quick,
-                )
-            }),
-            fig3: has(Experiment::Fig3)
-                .then(|| pick(quick, fig3::Fig3Config::full, fig3::Fig3Config::quick)),
-            estimators: has(Experiment::Estimators).then(|| {
-                if quick {
-                    estimators::EstimatorGrid::quick(seed)
-                } else {
-                    estimators::EstimatorGrid::full(seed)
-                }
-            }),
-        }
-    }
-
-    /// The selected experiments, in report order.
-    pub fn experiments(&self) -> Vec<Experiment> {
-        let mut v = Vec::new();
-        if self.fig1.is_some() {
-            v.push(Experiment::Fig1);
-        }
-        if self.fig2.is_some() {
-            v.push(Experiment::Fig2);
-        }
-        if self.table1.is_some() {
-            v.push(Experiment::Table1);
-        }
-        if self.fig3.is_some() {
-            v.push(Experiment::Fig3);
-        }
-        if self.estimators.is_some() {
-            v.push(Experiment::Estimators);
-        }
-        v
-    }
-
-    /// Checks the configuration (non-empty lists, episode counts ≥ 2, …).
+    /// Checks the record format and every selected experiment's configuration.
     pub fn validate(&self) -> Result<()> {
         if self.format != FORMAT_VERSION {
             return Err(ExperimentError::Config(format!(
@@ -158,69 +227,7 @@ impl GridSpec {
                 self.format
             )));
         }
-        if let Some(c) = &self.fig1 {
-            c.validate()?;
-        }
-        if let Some(c) = &self.fig2 {
-            c.validate()?;
-        }
-        if let Some(c) = &self.table1 {
-            c.validate()?;
-        }
-        if let Some(c) = &self.fig3 {
-            c.validate()?;
-        }
-        if let Some(g) = &self.estimators
-            && (g.dims.is_empty() || g.episodes.is_empty() || g.datasets < 2)
-        {
-            return Err(ExperimentError::Config(
-                "the estimator grid needs dimensions, episode counts and at least 2 datasets"
-                    .into(),
-            ));
-        }
-        Ok(())
-    }
-
-    /// Every cell, in the stable order that numbers them: experiments in report order, then the
-    /// experiment's own nesting (dimension, weight vector, dataset).
-    pub fn cells(&self) -> Vec<CellKey> {
-        let mut cells = Vec::new();
-        if self.fig1.is_some() {
-            cells.push(CellKey::Fig1);
-        }
-        if let Some(c) = &self.fig2 {
-            for &dim in &c.dims {
-                for weights in 0..c.weights {
-                    for dataset in 0..c.datasets {
-                        cells.push(CellKey::Fig2 {
-                            dim,
-                            weights,
-                            dataset,
-                        });
-                    }
-                }
-            }
-        }
-        if let Some(c) = &self.table1 {
-            for dataset in 0..c.datasets {
-                cells.push(CellKey::Table1 { dataset });
-            }
-        }
-        if let Some(c) = &self.fig3 {
-            for weights in 0..c.weights {
-                for dataset in 0..c.datasets {
-                    cells.push(CellKey::Fig3 { weights, dataset });
-                }
-            }
-        }
-        if let Some(g) = &self.estimators {
-            for &dim in &g.dims {
-                for dataset in 0..g.datasets {
-                    cells.push(CellKey::Estimators { dim, dataset });
-                }
-            }
-        }
-        cells
+        self.validate_experiments()
     }
 
     /// The grid's identity: 16 hex digits of the 64-bit FNV-1a hash of its canonical JSON.
@@ -235,74 +242,14 @@ impl GridSpec {
     }
 }
 
-/// The identity of one cell: its experiment and its random factors.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(tag = "experiment", rename_all = "lowercase")]
-pub enum CellKey {
-    /// The single Fig. 1 cell (one 1000-episode dataset).
-    Fig1,
-    /// Fig. 2: dimension, weight-vector index, dataset index.
-    Fig2 {
-        /// LQR dimension.
-        dim: usize,
-        /// Index of the expert weight vector.
-        weights: usize,
-        /// Index of the dataset for these weights.
-        dataset: usize,
-    },
-    /// Table 1: dataset index.
-    Table1 {
-        /// Index of the dataset.
-        dataset: usize,
-    },
-    /// Fig. 3: weight-vector index, dataset index.
-    Fig3 {
-        /// Index of the expert weight vector.
-        weights: usize,
-        /// Index of the dataset for these weights.
-        dataset: usize,
-    },
-    /// The estimator table: dimension, dataset index.
-    Estimators {
-        /// LQR dimension.
-        dim: usize,
-        /// Index of the dataset.
-        dataset: usize,
-    },
-}
-
-impl CellKey {
-    /// The experiment the cell belongs to.
-    pub fn experiment(&self) -> Experiment {
-        match self {
-            CellKey::Fig1 => Experiment::Fig1,
-            CellKey::Fig2 { .. } => Experiment::Fig2,
-            CellKey::Table1 { .. } => Experiment::Table1,
-            CellKey::Fig3 { .. } => Experiment::Fig3,
-            CellKey::Estimators { .. } => Experiment::Estimators,
+impl std::fmt::Display for CellKey {
+    /// The key as it appears in shard files (`{"experiment":"fig2","dim":5,…}`).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match serde_json::to_string(self) {
+            Ok(s) => f.write_str(&s),
+            Err(_) => write!(f, "{self:?}"),
         }
     }
-
-    /// Whether the cell measures wall-clock time and must run alone (Table 1).
-    pub fn exclusive(&self) -> bool {
-        matches!(self, CellKey::Table1 { .. })
-    }
-}
-
-/// What one cell computed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "experiment", content = "data", rename_all = "lowercase")]
-pub enum CellOutput {
-    /// Fig. 1.
-    Fig1(fig1::Fig1Cell),
-    /// Fig. 2.
-    Fig2(fig2::Fig2Cell),
-    /// Table 1.
-    Table1(table1::Table1Cell),
-    /// Fig. 3.
-    Fig3(fig3::Fig3Cell),
-    /// The estimator table.
-    Estimators(estimators::EstimatorCell),
 }
 
 /// One finished cell: its number in the grid, its key and its output (one line of a shard file).
@@ -316,56 +263,26 @@ pub struct CellRecord {
     pub output: CellOutput,
 }
 
-/// Computes one cell of `spec`.
-pub fn run_cell(spec: &GridSpec, key: &CellKey) -> Result<CellOutput> {
-    let missing = |e: Experiment| {
+fn run_typed<P: Protocol>(
+    config: Option<&P::Config>,
+    master: u64,
+    key: &P::Key,
+) -> Result<P::Cell> {
+    let config = config.ok_or_else(|| {
         ExperimentError::Config(format!(
-            "cell of {} but the grid has no {}",
-            e.name(),
-            e.name()
+            "a cell of {} but the grid has no {}",
+            P::NAME,
+            P::NAME
         ))
-    };
-    Ok(match key {
-        CellKey::Fig1 => {
-            let c = spec
-                .fig1
-                .as_ref()
-                .ok_or_else(|| missing(Experiment::Fig1))?;
-            CellOutput::Fig1(fig1::run_cell(c, spec.seed)?)
-        }
-        CellKey::Fig2 {
-            dim,
-            weights,
-            dataset,
-        } => {
-            let c = spec
-                .fig2
-                .as_ref()
-                .ok_or_else(|| missing(Experiment::Fig2))?;
-            CellOutput::Fig2(fig2::run_cell(c, spec.seed, *dim, *weights, *dataset)?)
-        }
-        CellKey::Table1 { dataset } => {
-            let c = spec
-                .table1
-                .as_ref()
-                .ok_or_else(|| missing(Experiment::Table1))?;
-            CellOutput::Table1(table1::run_cell(c, spec.seed, *dataset)?)
-        }
-        CellKey::Fig3 { weights, dataset } => {
-            let c = spec
-                .fig3
-                .as_ref()
-                .ok_or_else(|| missing(Experiment::Fig3))?;
-            CellOutput::Fig3(fig3::run_cell(c, spec.seed, *weights, *dataset)?)
-        }
-        CellKey::Estimators { dim, dataset } => {
-            let g = spec
-                .estimators
-                .as_ref()
-                .ok_or_else(|| missing(Experiment::Estimators))?;
-            CellOutput::Estimators(estimators::run_cell(g, *dim, *dataset)?)
-        }
-    })
+    })?;
+    P::validate(config)?;
+    if !P::cells(config).contains(key) {
+        return Err(ExperimentError::Config(format!(
+            "{key:?} is not a cell of this {} grid",
+            P::NAME
+        )));
+    }
+    P::run_cell(config, master, key)
 }
 
 /// Runs `cells` (pairs of grid index and key) of `spec`: the parallel ones with rayon in the
@@ -406,9 +323,11 @@ pub fn run_cells(
                 .lock()
                 .expect("no panics while holding the lock");
             if first.is_none() {
-                *first = Some(ExperimentError::Config(format!(
-                    "cell {index} {key:?}: {e}"
-                )));
+                *first = Some(ExperimentError::Cell {
+                    index: *index,
+                    key: key.to_string(),
+                    source: Box::new(e),
+                });
             }
             stopped()
         })
@@ -431,97 +350,5 @@ pub fn run_cells(
             .into_inner()
             .expect("no panics while holding the lock")
             .unwrap_or(e)),
-    }
-}
-
-/// `serde` for an [`Estimator`](girl_gradient::Estimator) as its short name (`r`, `rb`, `g`,
-/// `gb`, `enac`).
-pub mod estimator_name {
-    use girl_gradient::Estimator;
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    /// Writes the short name.
-    pub fn serialize<S: Serializer>(e: &Estimator, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(e.short_name())
-    }
-
-    /// Parses a name.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Estimator, D::Error> {
-        let s = String::deserialize(d)?;
-        s.parse().map_err(serde::de::Error::custom)
-    }
-}
-
-/// `serde` for a list of [`Estimator`](girl_gradient::Estimator)s as short names.
-pub mod estimator_names {
-    use girl_gradient::Estimator;
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    /// Writes the short names.
-    pub fn serialize<S: Serializer>(v: &[Estimator], s: S) -> Result<S::Ok, S::Error> {
-        v.iter()
-            .map(|e| e.short_name())
-            .collect::<Vec<_>>()
-            .serialize(s)
-    }
-
-    /// Parses the names.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Estimator>, D::Error> {
-        let v = Vec::<String>::deserialize(d)?;
-        v.iter()
-            .map(|s| s.parse().map_err(serde::de::Error::custom))
-            .collect()
-    }
-}
-
-/// Draws expert weights uniformly on the simplex `Δ^{n−1}` (Dirichlet(1): normalized `−ln U`,
-/// docs/method.md §7.2) from stream 0 of `seed`.
-pub fn dirichlet_weights(seed: u64, n: usize) -> Vec<f64> {
-    use rand::RngExt;
-    let mut rng = girl_mdp::rng::stream(seed, 0);
-    let e: Vec<f64> = (0..n).map(|_| -(1.0 - rng.random::<f64>()).ln()).collect();
-    let s: f64 = e.iter().sum();
-    e.iter().map(|v| v / s).collect()
-}
-
-/// Checks that an episode list is non-empty, increasing and at least `min`.
-pub(crate) fn check_episodes(what: &str, episodes: &[usize], min: usize) -> Result<()> {
-    if episodes.is_empty() || episodes[0] < min || episodes.windows(2).any(|w| w[1] <= w[0]) {
-        return Err(ExperimentError::Config(format!(
-            "{what}: episode counts must be increasing and at least {min}, got {episodes:?}"
-        )));
-    }
-    Ok(())
-}
-
-/// An IRL algorithm of the experiments.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Algorithm {
-    /// PGIRL (docs/method.md §4) on the estimated Jacobian, with the data's feature pre-processing.
-    Pgirl,
-    /// GIRL's linear fast mode (§5): the simplex QP `min ‖Dω‖²` on the cached `D`.
-    Girl,
-    /// Paper-faithful GIRL (§5): Nelder–Mead re-estimating the gradient at every evaluation.
-    GirlPaper,
-}
-
-impl Algorithm {
-    /// Label for tables and legends.
-    pub fn label(self) -> &'static str {
-        match self {
-            Algorithm::Pgirl => "PGIRL",
-            Algorithm::Girl => "GIRL",
-            Algorithm::GirlPaper => "GIRL (paper-faithful)",
-        }
-    }
-
-    /// Name in CSV files (`pgirl`, `girl`, `girl-paper`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Algorithm::Pgirl => "pgirl",
-            Algorithm::Girl => "girl",
-            Algorithm::GirlPaper => "girl-paper",
-        }
     }
 }

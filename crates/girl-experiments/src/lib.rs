@@ -17,10 +17,13 @@
 //! - [`estimators`]: bias and standard error of the five policy-gradient estimators against the
 //!   exact finite-horizon LQR gradient (a check of the foundation, not a figure of the paper).
 //!
-//! [`grid`] declares the cells of a run in a stable order and runs them in parallel (results in
-//! cell order, seeds from each cell's random factors); [`shard`] splits a grid over machines
-//! (append-only JSONL per shard, resumable, merged back byte-identically); [`report`] turns the
-//! cell records into every output file.
+//! Each implements [`protocol::Protocol`] (configuration, cells and their seeds, running a cell,
+//! writing its outputs and report section) and uses [`vocabulary`] for what experiments share.
+//! [`grid`] lists the experiments once, declares the cells of a run in a stable order and runs
+//! them in parallel (results in cell order, seeds from each cell's random factors); [`shard`]
+//! splits a grid over machines (append-only JSONL per shard, resumable, merged back
+//! byte-identically); [`report`] turns the cell records into every output file. All three are
+//! generic over the protocol.
 
 pub mod estimators;
 pub mod fig1;
@@ -31,6 +34,7 @@ pub mod grid;
 pub mod plot;
 /// The policy-file schema, now in `girl_policy::spec` (kept here under its old name).
 pub use girl_policy::spec as policy_file;
+pub mod protocol;
 pub mod provenance;
 pub mod report;
 pub mod shard;
@@ -38,6 +42,7 @@ pub mod stats;
 pub mod table1;
 #[cfg(test)]
 mod tests;
+pub mod vocabulary;
 
 use std::path::PathBuf;
 
@@ -83,6 +88,16 @@ pub enum ExperimentError {
         path: PathBuf,
         /// The cause.
         source: std::io::Error,
+    },
+    /// A cell of the grid failed; `source` is why.
+    #[error("cell {index} {key}: {source}")]
+    Cell {
+        /// The cell's number in the grid.
+        index: usize,
+        /// The cell's key, as in shard files.
+        key: String,
+        /// What failed.
+        source: Box<ExperimentError>,
     },
     /// An invalid experiment configuration.
     #[error("invalid configuration: {0}")]

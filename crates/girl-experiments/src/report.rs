@@ -6,15 +6,14 @@
 //! same bytes (the report header, which names machines and run time, and the Table 1 timings are
 //! the only measurements that differ between runs).
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::grid::{CellKey, CellOutput, CellRecord, Experiment, GridSpec};
+use crate::grid::{CellRecord, Experiment, GridSpec, write_experiments};
 use crate::provenance::Provenance;
-use crate::{ExperimentError, Result, estimators, fig1, fig2, fig3, table1, write_file};
+use crate::{ExperimentError, Result, write_file};
 
 /// Where a set of records came from, for the report header.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,18 +25,6 @@ pub struct RunInfo {
     pub elapsed_s: Option<f64>,
     /// Number of shards the records were merged from (1 for a single-machine run).
     pub shards: usize,
-    /// Sections computed outside the grid (Fig. 4, which runs on one machine), appended after
-    /// the grid's sections in this order.
-    pub extra_sections: Vec<ExtraSection>,
-}
-
-/// A report section computed outside the grid.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExtraSection {
-    /// The experiment's command-line name (e.g. `fig4`).
-    pub name: String,
-    /// Its Markdown, starting with a `##` heading.
-    pub markdown: String,
 }
 
 /// The first line of `cells.jsonl`: the grid the records belong to.
@@ -58,27 +45,19 @@ pub fn check_complete(spec: &GridSpec, records: &[CellRecord]) -> Result<()> {
         )));
     }
     for (i, (r, k)) in records.iter().zip(&cells).enumerate() {
-        if r.index != i || &r.key != k || r.key.experiment() != output_experiment(&r.output) {
+        if r.index != i || &r.key != k || r.key.experiment() != r.output.experiment() {
             return Err(ExperimentError::Config(format!(
-                "record {i} is cell {} {:?}, expected {:?}",
-                r.index, r.key, k
+                "record {i} is cell {} {}, expected {k}",
+                r.index, r.key
             )));
         }
     }
     Ok(())
 }
 
-fn output_experiment(o: &CellOutput) -> Experiment {
-    match o {
-        CellOutput::Fig1(_) => Experiment::Fig1,
-        CellOutput::Fig2(_) => Experiment::Fig2,
-        CellOutput::Table1(_) => Experiment::Table1,
-        CellOutput::Fig3(_) => Experiment::Fig3,
-        CellOutput::Estimators(_) => Experiment::Estimators,
-    }
-}
-
-/// Writes every output of `spec` from its complete, ordered `records` into `out`; returns the
+/// Writes every output of `spec` from its complete, ordered `records` into `out`: each
+/// experiment's files ([`Protocol::write_outputs`](crate::protocol::Protocol::write_outputs)),
+/// `cells.jsonl` and `REPORT.md` with the experiments' sections in report order. Returns the
 /// files written (sorted).
 pub fn write_outputs(
     spec: &GridSpec,
@@ -86,117 +65,20 @@ pub fn write_outputs(
     out: &Path,
     info: &RunInfo,
 ) -> Result<Vec<PathBuf>> {
+    spec.validate()?;
     check_complete(spec, records)?;
     let mut files: Vec<PathBuf> = Vec::new();
     let mut sections: Vec<String> = Vec::new();
+    for o in write_experiments(spec, records, out)? {
+        files.extend(o.files);
+        sections.push(o.section);
+    }
     let put = |name: &str, contents: &str, files: &mut Vec<PathBuf>| -> Result<()> {
         let p = out.join(name);
         write_file(&p, contents)?;
         files.push(p);
         Ok(())
     };
-
-    if let Some(cfg) = &spec.fig1 {
-        let cell = records
-            .iter()
-            .find_map(|r| match &r.output {
-                CellOutput::Fig1(c) => Some(c),
-                _ => None,
-            })
-            .expect("checked complete");
-        let (planes, frontier) = fig1::to_csv(cfg, cell);
-        put("fig1.csv", &planes, &mut files)?;
-        put("fig1_frontier.csv", &frontier, &mut files)?;
-        files.extend(fig1::plot(cfg, cell, out)?);
-        sections.push(fig1::report_section(cfg, cell));
-    }
-
-    if let Some(cfg) = &spec.fig2 {
-        let mut by_dim: BTreeMap<usize, fig2::DimCells<'_>> = BTreeMap::new();
-        for r in records {
-            if let (
-                CellKey::Fig2 {
-                    dim,
-                    weights,
-                    dataset,
-                },
-                CellOutput::Fig2(c),
-            ) = (&r.key, &r.output)
-            {
-                by_dim
-                    .entry(*dim)
-                    .or_default()
-                    .push((*weights, *dataset, c));
-            }
-        }
-        let by_dim: Vec<(usize, fig2::DimCells<'_>)> = cfg
-            .dims
-            .iter()
-            .map(|d| (*d, by_dim.remove(d).unwrap_or_default()))
-            .collect();
-        let rows = fig2::aggregate(cfg, &by_dim);
-        let paired = fig2::paired_baseline_differences(cfg, &by_dim);
-        put("fig2.csv", &fig2::to_csv(&rows), &mut files)?;
-        put("fig2_pairs.csv", &fig2::pairs_csv(&by_dim), &mut files)?;
-        files.extend(fig2::plot(cfg, &rows, out)?);
-        sections.push(fig2::report_section(cfg, &rows, &paired));
-    }
-
-    if let Some(cfg) = &spec.table1 {
-        let cells: Vec<&table1::Table1Cell> = records
-            .iter()
-            .filter_map(|r| match &r.output {
-                CellOutput::Table1(c) => Some(c),
-                _ => None,
-            })
-            .collect();
-        let rows = table1::aggregate(cfg, &cells);
-        let mut machines: Vec<String> = cells.iter().map(|c| c.machine.clone()).collect();
-        machines.sort();
-        machines.dedup();
-        put("table1.csv", &table1::to_csv(&rows), &mut files)?;
-        put("table1_runs.csv", &table1::runs_csv(&cells), &mut files)?;
-        files.extend(table1::plot(cfg, &rows, out)?);
-        let loads: Vec<f64> = cells.iter().filter_map(|c| c.load_average).collect();
-        let load = (!loads.is_empty()).then(|| {
-            (
-                loads.iter().copied().fold(f64::INFINITY, f64::min),
-                loads.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            )
-        });
-        sections.push(table1::report_section(cfg, &rows, &machines, load));
-    }
-
-    if let Some(cfg) = &spec.fig3 {
-        let cells: Vec<(usize, usize, &fig3::Fig3Cell)> = records
-            .iter()
-            .filter_map(|r| match (&r.key, &r.output) {
-                (CellKey::Fig3 { weights, dataset }, CellOutput::Fig3(c)) => {
-                    Some((*weights, *dataset, c))
-                }
-                _ => None,
-            })
-            .collect();
-        let rows = fig3::aggregate(cfg, &cells);
-        put("fig3.csv", &fig3::to_csv(&rows), &mut files)?;
-        put("fig3_pairs.csv", &fig3::pairs_csv(&cells), &mut files)?;
-        files.extend(fig3::plot(cfg, &rows, out)?);
-        sections.push(fig3::report_section(cfg, &rows));
-    }
-
-    if let Some(grid) = &spec.estimators {
-        let cells: Vec<&estimators::EstimatorCell> = records
-            .iter()
-            .filter_map(|r| match &r.output {
-                CellOutput::Estimators(c) => Some(c),
-                _ => None,
-            })
-            .collect();
-        let rows = estimators::summarize_cells(grid, &cells)?;
-        put("estimators.csv", &estimators::to_csv(&rows), &mut files)?;
-        sections.push(estimators::report_section(&rows));
-    }
-
     put("cells.jsonl", &canonical_jsonl(spec, records)?, &mut files)?;
 
     let mut report = String::from("# Reproduction report\n\n");
@@ -211,14 +93,11 @@ pub fn write_outputs(
         "\nEvery number below was computed by this run. The paper's findings are quoted in \
          italics and its numbers appear only in the Table 1 columns headed **paper**.\n",
     );
-    for s in sections
-        .iter()
-        .chain(info.extra_sections.iter().map(|e| &e.markdown))
-    {
+    for s in &sections {
         report.push('\n');
         report.push_str(s);
     }
-    report.push_str(&not_reproduced(spec, info));
+    report.push_str(&not_reproduced(spec));
     put("REPORT.md", &report, &mut files)?;
     files.sort();
     Ok(files)
@@ -281,25 +160,19 @@ fn header(info: &RunInfo) -> String {
     s
 }
 
-fn not_reproduced(spec: &GridSpec, info: &RunInfo) -> String {
+fn not_reproduced(spec: &GridSpec) -> String {
     let selected = spec.experiments();
-    let mut lines = Vec::new();
-    if !info.extra_sections.iter().any(|e| e.name == "fig4") {
-        lines.push(
-            "- fig4 (Fig. 4, mountain car): not in this run; `cargo xtask reproduce fig4` \
-             computes it on one machine (it is not sharded)."
-                .to_string(),
-        );
-    }
-    for e in Experiment::ALL {
-        if !selected.contains(&e) {
-            lines.push(format!(
+    let lines: Vec<String> = Experiment::ALL
+        .iter()
+        .filter(|e| !selected.contains(e))
+        .map(|e| {
+            format!(
                 "- {}: not selected in this run (`cargo xtask reproduce {}`).",
                 e.name(),
                 e.name()
-            ));
-        }
-    }
+            )
+        })
+        .collect();
     if lines.is_empty() {
         return String::new();
     }

@@ -278,7 +278,7 @@ pub fn run_shard(
         if cells.get(*i) != Some(key) || !shard.owns(*i) {
             return Err(shard_err(
                 &path,
-                format!("cell {i} {key:?} is not cell {i} of this shard"),
+                format!("cell {i} {key} is not cell {i} of this shard"),
             ));
         }
     }
@@ -435,9 +435,14 @@ pub fn merge(inputs: &[PathBuf]) -> Result<Merged> {
                     by_index.insert(r.index, (r, path.clone()));
                 }
                 Some((prev, prev_path)) => {
-                    // Timed cells legitimately differ between two computations; any other
-                    // difference means the shards disagree.
-                    if prev.key != r.key || (!r.key.exclusive() && prev.output != r.output) {
+                    // Measurements (wall-clock times) legitimately differ between two
+                    // computations; any other difference means the shards disagree.
+                    let result = |o: &crate::grid::CellOutput| {
+                        let mut o = o.clone();
+                        o.strip_timings();
+                        o
+                    };
+                    if prev.key != r.key || result(&prev.output) != result(&r.output) {
                         return Err(shard_err(
                             path,
                             format!(
@@ -491,10 +496,7 @@ pub fn merge(inputs: &[PathBuf]) -> Result<Merged> {
         if &r.key != key {
             return Err(shard_err(
                 &path,
-                format!(
-                    "cell {i} is {:?}, but the grid's cell {i} is {key:?}",
-                    r.key
-                ),
+                format!("cell {i} is {}, but the grid's cell {i} is {key}", r.key),
             ));
         }
         records.push(r);

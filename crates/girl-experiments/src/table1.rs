@@ -18,11 +18,12 @@ use girl_gradient::{Estimator, jacobian};
 use girl_solve::{GeneralGirl, LinearReward};
 use serde::{Deserialize, Serialize};
 
-use crate::estimators::cell_seed;
-use crate::fig2::{estimator_color, solve};
-use crate::grid::{Algorithm, check_episodes, estimator_name, estimator_names};
 use crate::plot::{LogPanel, PALETTE, Point, Series, write_log_panels_shared_y};
+use crate::protocol::{Outputs, Protocol};
 use crate::stats::{csv_num, linf, summarize};
+use crate::vocabulary::{
+    Algorithm, cell_seed, check_episodes, estimator_color, estimator_name, estimator_names, solve,
+};
 use crate::{ExperimentError, Result};
 
 /// Experiment tag of Table 1 in cell seeds.
@@ -87,6 +88,80 @@ pub fn paper_time(algorithm: Algorithm, episodes: usize, e: Estimator) -> Option
 /// The paper's cap on GIRL's evaluations ("a maximum number of function evaluations to 500").
 pub const PAPER_MAX_EVALUATIONS: usize = 500;
 
+/// Table 1 as a [`Protocol`]: one timed cell per dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Table1;
+
+/// A Table 1 cell: the dataset index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Table1Key {
+    /// Index of the dataset.
+    pub dataset: usize,
+}
+
+impl Protocol for Table1 {
+    const NAME: &'static str = "table1";
+    const TIMED: bool = true;
+    type Config = Table1Config;
+    type Key = Table1Key;
+    type Cell = Table1Cell;
+
+    fn config(_seed: u64, quick: bool) -> Table1Config {
+        if quick {
+            Table1Config::quick()
+        } else {
+            Table1Config::full()
+        }
+    }
+
+    fn validate(config: &Table1Config) -> Result<()> {
+        config.validate()
+    }
+
+    fn cells(c: &Table1Config) -> Vec<Table1Key> {
+        (0..c.datasets)
+            .map(|dataset| Table1Key { dataset })
+            .collect()
+    }
+
+    fn run_cell(config: &Table1Config, master: u64, k: &Table1Key) -> Result<Table1Cell> {
+        run_cell(config, master, k.dataset)
+    }
+
+    fn write_outputs(
+        config: &Table1Config,
+        cells: &[(&Table1Key, &Table1Cell)],
+        out: &Path,
+    ) -> Result<Outputs> {
+        let cells: Vec<&Table1Cell> = cells.iter().map(|(_, c)| *c).collect();
+        let rows = aggregate(config, &cells);
+        let mut machines: Vec<String> = cells.iter().map(|c| c.machine.clone()).collect();
+        machines.sort();
+        machines.dedup();
+        let mut outputs = Outputs::default();
+        outputs.write(out, "table1.csv", &to_csv(&rows))?;
+        outputs.write(out, "table1_runs.csv", &runs_csv(&cells))?;
+        outputs.files.extend(plot(config, &rows, out)?);
+        let loads: Vec<f64> = cells.iter().filter_map(|c| c.load_average).collect();
+        let load = (!loads.is_empty()).then(|| {
+            (
+                loads.iter().copied().fold(f64::INFINITY, f64::min),
+                loads.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            )
+        });
+        outputs.section = report_section(config, &rows, &machines, load);
+        Ok(outputs)
+    }
+
+    fn strip_timings(cell: &mut Table1Cell) {
+        cell.machine.clear();
+        cell.load_average = None;
+        for run in &mut cell.runs {
+            run.seconds = 0.0;
+        }
+    }
+}
+
 /// The configuration of Table 1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table1Config {
@@ -113,7 +188,7 @@ impl Table1Config {
     /// a cap of [`girl_solve::DEFAULT_MAX_EVALUATIONS`] evaluations.
     pub fn full() -> Self {
         Self {
-            weights: crate::estimators::expert_weights(5),
+            weights: crate::vocabulary::fixed_expert_weights(5),
             datasets: 10,
             episodes: vec![10, 100, 1000],
             estimators: Estimator::ALL.to_vec(),
@@ -196,7 +271,10 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
     let dim = cfg.weights.len();
     let lqr = Lqr::paper(dim)?;
     let policy = lqr.expert_policy(&cfg.weights, cfg.expert_std)?;
-    let n_max = *cfg.episodes.last().expect("validated");
+    let n_max = *cfg
+        .episodes
+        .last()
+        .ok_or_else(|| ExperimentError::Config("table1: no episode counts".into()))?;
     let data = lqr.simulate(&policy, n_max, cell_seed(master, &[SEED_TAG, k as u64]))?;
     let gamma = lqr.gamma();
     let load_average = crate::provenance::load_average();

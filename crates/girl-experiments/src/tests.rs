@@ -5,15 +5,16 @@ use std::path::{Path, PathBuf};
 
 use girl_gradient::Estimator;
 
-use crate::grid::{Algorithm, CellOutput, CellRecord, Experiment, GridSpec, run_cells};
+use crate::grid::{CellKey, CellRecord, Experiment, GridSpec, run_cells};
 use crate::provenance::Provenance;
 use crate::report::{RunInfo, write_outputs};
 use crate::shard::{Shard, merge, read_shard_file, run_shard};
-use crate::{NoProgress, fig1, fig2, fig3, table1};
+use crate::vocabulary::Algorithm;
+use crate::{NoProgress, fig1, fig2, fig3, fig4, table1};
 
 /// A grid small enough for debug tests, covering every experiment.
 fn tiny_spec(with_table1: bool) -> GridSpec {
-    let mut spec = GridSpec::new(&Experiment::ALL, 7, true);
+    let mut spec = GridSpec::new(Experiment::ALL, 7, true);
     spec.fig1 = Some(fig1::Fig1Config {
         episodes: vec![5, 20],
         frontier_points: 21,
@@ -45,6 +46,18 @@ fn tiny_spec(with_table1: bool) -> GridSpec {
     est.dims = vec![2];
     est.episodes = vec![5, 10];
     est.datasets = 3;
+    spec.fig4 = Some(fig4::Fig4Grid {
+        budgets: vec![10, 30],
+        repetitions: 2,
+        seed: 7,
+        parameters: fig4::Fig4Settings {
+            lspi_episodes: 20,
+            evaluation_starts: 10,
+            reirl_trajectories: 10,
+            reirl_trajectory_steps: 50,
+            ..fig4::Fig4Settings::default()
+        },
+    });
     spec.validate().expect("valid tiny grid");
     spec
 }
@@ -65,13 +78,7 @@ fn run_with_threads(spec: &GridSpec, threads: usize) -> Vec<CellRecord> {
 /// Removes what legitimately differs between two runs: wall-clock times and the machine.
 fn without_timings(mut records: Vec<CellRecord>) -> Vec<CellRecord> {
     for r in &mut records {
-        if let CellOutput::Table1(c) = &mut r.output {
-            c.machine.clear();
-            c.load_average = None;
-            for run in &mut c.runs {
-                run.seconds = 0.0;
-            }
-        }
+        r.output.strip_timings();
     }
     records
 }
@@ -127,7 +134,6 @@ fn three_shards_merge_into_the_single_machine_results_byte_for_byte() {
         provenance: vec![provenance(&spec)],
         elapsed_s: Some(1.0),
         shards: 1,
-        extra_sections: Vec::new(),
     };
     let written = write_outputs(&spec, &records, &single_dir, &info).expect("outputs");
     for f in &written {
@@ -145,7 +151,10 @@ fn three_shards_merge_into_the_single_machine_results_byte_for_byte() {
     }
     let merged = merge(std::slice::from_ref(&shard_dir)).expect("merge");
     assert_eq!(merged.shards, 3);
-    assert_eq!(merged.records, records);
+    assert_eq!(
+        without_timings(merged.records.clone()),
+        without_timings(records.clone())
+    );
     let merged_dir = temp_dir("merged");
     write_outputs(
         &merged.spec,
@@ -155,7 +164,6 @@ fn three_shards_merge_into_the_single_machine_results_byte_for_byte() {
             provenance: merged.provenance.clone(),
             elapsed_s: None,
             shards: merged.shards,
-            extra_sections: Vec::new(),
         },
     )
     .expect("merged outputs");
@@ -254,11 +262,10 @@ fn every_figure_is_written_as_svg_and_png() {
         provenance: vec![provenance(&spec)],
         elapsed_s: Some(1.0),
         shards: 1,
-        extra_sections: Vec::new(),
     };
     write_outputs(&spec, &records, &dir, &info).expect("outputs");
     for stem in [
-        "fig1", "fig2a", "fig2b", "table1", "fig3a", "fig3b", "fig3c",
+        "fig1", "fig2a", "fig2b", "table1", "fig3a", "fig3b", "fig3c", "fig4",
     ] {
         let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).expect("svg");
         assert!(svg.contains("<svg") && svg.contains("<text"), "{stem}.svg");
@@ -278,6 +285,8 @@ fn every_figure_is_written_as_svg_and_png() {
         "fig3.csv",
         "fig3_pairs.csv",
         "estimators.csv",
+        "fig4.csv",
+        "fig4_cells.csv",
         "cells.jsonl",
     ] {
         let text = std::fs::read_to_string(dir.join(csv)).expect(csv);
@@ -289,7 +298,7 @@ fn every_figure_is_written_as_svg_and_png() {
         "## Fig. 2a-d",
         "## Table 1",
         "## Fig. 3a-c",
-        "Fig. 4",
+        "## Fig. 4",
     ] {
         assert!(report.contains(heading), "{heading}");
     }
@@ -303,11 +312,11 @@ fn seeds_depend_on_random_factors_only() {
     let mut smaller = spec.clone();
     smaller.fig2.as_mut().unwrap().dims = vec![3];
     smaller.fig1 = None;
-    let key = crate::grid::CellKey::Fig2 {
+    let key = CellKey::Fig2(fig2::Fig2Key {
         dim: 3,
         weights: 1,
         dataset: 0,
-    };
+    });
     assert_eq!(
         crate::grid::run_cell(&spec, &key).unwrap(),
         crate::grid::run_cell(&smaller, &key).unwrap()
@@ -315,4 +324,56 @@ fn seeds_depend_on_random_factors_only() {
     assert_ne!(spec.fingerprint(), smaller.fingerprint());
     let w = fig2::expert_weights(7, 5, 3);
     assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12 && w.iter().all(|v| *v >= 0.0));
+}
+
+#[test]
+fn each_experiment_has_one_name_as_field_tag_and_command() {
+    let spec = tiny_spec(true);
+    let json: serde_json::Value = serde_json::to_value(&spec).unwrap();
+    for &e in Experiment::ALL {
+        assert_eq!(Experiment::from_name(e.name()), Some(e));
+        assert_eq!(serde_json::to_value(e).unwrap(), e.name());
+        assert!(json[e.name()].is_object(), "GridSpec field {}", e.name());
+    }
+    let cells = spec.cells();
+    for &e in Experiment::ALL {
+        let key = cells.iter().find(|k| k.experiment() == e).expect("a cell");
+        let v = serde_json::to_value(key).unwrap();
+        assert_eq!(v["experiment"], e.name(), "{key}");
+        let back: CellKey = serde_json::from_value(v).unwrap();
+        assert_eq!(&back, key);
+    }
+}
+
+#[test]
+fn a_failing_cell_keeps_its_source_and_bad_input_is_an_error() {
+    use std::error::Error as _;
+    let spec = tiny_spec(false);
+    let foreign = CellKey::Fig2(fig2::Fig2Key {
+        dim: 99,
+        weights: 0,
+        dataset: 0,
+    });
+    let err = run_cells(&spec, &[(4, foreign)], &NoProgress, &|_| Ok(())).unwrap_err();
+    assert!(
+        matches!(&err, crate::ExperimentError::Cell { index: 4, .. }),
+        "{err}"
+    );
+    let source = err.source().expect("the cause is kept").to_string();
+    assert!(source.contains("not a cell of this fig2 grid"), "{source}");
+    assert!(err.to_string().contains("\"dim\":99"), "{err}");
+
+    // An invalid configuration is an error from any cell, not a panic.
+    let mut bad = spec.clone();
+    bad.fig1.as_mut().unwrap().episodes.clear();
+    let err = crate::grid::run_cell(&bad, &CellKey::Fig1(fig1::Fig1Key)).unwrap_err();
+    assert!(err.to_string().contains("fig1"), "{err}");
+    assert!(fig1::run_cell(&bad.fig1.clone().unwrap(), 7).is_err());
+    let mut bad = spec.clone();
+    bad.fig4.as_mut().unwrap().budgets.clear();
+    let key = CellKey::Fig4(fig4::Fig4Key { repetition: 0 });
+    assert!(crate::grid::run_cell(&bad, &key).is_err());
+    let mut none = spec.clone();
+    none.fig4 = None;
+    assert!(crate::grid::run_cell(&none, &key).is_err());
 }
