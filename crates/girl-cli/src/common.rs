@@ -101,11 +101,9 @@ macro_rules! with_policy {
 }
 
 pub(crate) fn check_gamma(gamma: f64) -> CliResult<()> {
-    if gamma > 0.0 && gamma <= 1.0 {
-        Ok(())
-    } else {
-        Err(format!("--gamma must be in (0, 1], got {gamma}").into())
-    }
+    girl_mdp::Discount::new(gamma)
+        .map(|_| ())
+        .map_err(|e| e.renamed("--gamma").to_string().into())
 }
 
 pub(crate) fn check_simplex(weights: &[f64], dim: usize) -> CliResult<()> {

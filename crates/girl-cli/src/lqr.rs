@@ -226,9 +226,9 @@ pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
         s0: -10.0,
         std: 1.0,
     };
-    if a.gamma >= 1.0 {
-        return Err("--gamma must be below 1 for the (infinite-horizon) Riccati expert".into());
-    }
+    girl_mdp::Discount::new(a.gamma)
+        .and_then(|g| g.below_one("the (infinite-horizon) Riccati expert"))
+        .map_err(|e| e.renamed("--gamma").to_string())?;
     let lqr = build_lqr(
         &settings,
         objectives,

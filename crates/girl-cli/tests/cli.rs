@@ -368,7 +368,13 @@ fn bad_policies_and_options_are_clear_errors() {
             "--gamma",
             gamma,
         ]);
-        assert_fails(&o, &["--gamma must be in (0, 1]"]);
+        assert_fails(
+            &o,
+            &[
+                "invalid --gamma = ",
+                "the discount factor must lie in (0, 1]",
+            ],
+        );
     }
     assert_fails(
         &girl(&[

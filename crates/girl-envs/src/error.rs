@@ -22,12 +22,6 @@ pub enum EnvError {
         /// The size found.
         found: usize,
     },
-    /// The discount factor is not in `(0, 1]` (docs/method.md §1).
-    #[error("the discount factor must lie in (0, 1], got {gamma}")]
-    GammaOutOfRange {
-        /// The offending value.
-        gamma: f64,
-    },
     /// An infinite-horizon quantity (value, Jacobian, Riccati gain) was requested with `γ = 1`
     /// (docs/method.md §1: infinite horizons require `γ < 1`).
     #[error("infinite-horizon quantities require gamma < 1 (got gamma = 1)")]
@@ -95,16 +89,10 @@ pub enum EnvError {
         /// What is wrong (a negative or non-finite entry, or the sum).
         reason: String,
     },
-    /// A scalar parameter is out of its admissible range.
-    #[error("invalid parameter {name} = {value}: {reason}")]
-    InvalidParameter {
-        /// The parameter's name.
-        name: &'static str,
-        /// The offending value.
-        value: f64,
-        /// The admissible range.
-        reason: &'static str,
-    },
+    /// A scalar parameter is out of its admissible range (the discount factor included:
+    /// [`girl_mdp::Discount::new`]).
+    #[error(transparent)]
+    InvalidParameter(#[from] girl_mdp::InvalidParameter),
     /// The policy's mean model has no closed form here (only `MeanModel::Diagonal` and
     /// `MeanModel::Linear` do).
     #[error("unsupported policy: {0}")]

@@ -86,11 +86,11 @@ pub fn is_goal(position: f64, velocity: f64) -> bool {
 
 fn check_action(action: usize) -> Result<()> {
     if action >= N_ACTIONS {
-        return Err(EnvError::InvalidParameter {
-            name: "action",
-            value: action as f64,
-            reason: "must be 0 (left), 1 (none) or 2 (right)",
-        });
+        return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+            "action",
+            action,
+            "must be 0 (left), 1 (none) or 2 (right)",
+        )));
     }
     Ok(())
 }
@@ -108,11 +108,11 @@ fn check_action(action: usize) -> Result<()> {
 pub fn replay(start: (f64, f64), actions: &[usize]) -> Result<(Vec<f64>, Vec<f64>, Option<usize>)> {
     for (name, value) in [("start position", start.0), ("start velocity", start.1)] {
         if !value.is_finite() {
-            return Err(EnvError::InvalidParameter {
+            return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
                 name,
                 value,
-                reason: "must be finite",
-            });
+                "must be finite",
+            )));
         }
     }
     for &a in actions {
@@ -166,18 +166,18 @@ impl StartDistribution {
             ("start velocity range", velocity, (-MAX_SPEED, MAX_SPEED)),
         ] {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(EnvError::InvalidParameter {
+                return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
                     name,
-                    value: if lo.is_finite() { hi } else { lo },
-                    reason: "bounds must be finite with lo <= hi",
-                });
+                    if lo.is_finite() { hi } else { lo },
+                    "bounds must be finite with lo <= hi",
+                )));
             }
             if lo < min || hi > max {
-                return Err(EnvError::InvalidParameter {
+                return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
                     name,
-                    value: if lo < min { lo } else { hi },
-                    reason: "must lie inside [-1.2, 0.6] x [-0.07, 0.07]",
-                });
+                    if lo < min { lo } else { hi },
+                    "must lie inside [-1.2, 0.6] x [-0.07, 0.07]",
+                )));
             }
         }
         Ok(Self { position, velocity })
@@ -263,11 +263,11 @@ impl RbfFeatures {
                 });
             }
             if let Some(&x) = c.iter().find(|x| !x.is_finite()) {
-                return Err(EnvError::InvalidParameter {
-                    name: "RBF centre",
-                    value: x,
-                    reason: "must be finite",
-                });
+                return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                    "RBF centre",
+                    x,
+                    "must be finite",
+                )));
             }
         }
         for (name, b) in [
@@ -275,11 +275,11 @@ impl RbfFeatures {
             ("velocity width", velocity_width),
         ] {
             if !(b.is_finite() && b > 0.0) {
-                return Err(EnvError::InvalidParameter {
+                return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
                     name,
-                    value: b,
-                    reason: "must be finite and positive",
-                });
+                    b,
+                    "must be finite and positive",
+                )));
             }
         }
         Ok(Self {
@@ -427,11 +427,11 @@ impl Demonstrations {
     pub fn first_transitions(&self, n: usize) -> Result<Demonstrations> {
         let total = self.n_transitions();
         if n == 0 || n > total {
-            return Err(EnvError::InvalidParameter {
-                name: "transition budget",
-                value: n as f64,
-                reason: "must be between 1 and the number of available transitions",
-            });
+            return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                "transition budget",
+                n,
+                "must be between 1 and the number of available transitions",
+            )));
         }
         let d = &self.dataset;
         let offsets = d.offsets();
@@ -528,11 +528,11 @@ impl MountainCar {
     {
         Self::check_policy(policy)?;
         if max_episode_len == 0 {
-            return Err(EnvError::InvalidParameter {
-                name: "max_episode_len",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
+            return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                "max_episode_len",
+                0,
+                "must be at least 1",
+            )));
         }
         let q = self.features.dim();
         let mut builder = DatasetBuilder::new(2, 1, q);
@@ -589,11 +589,11 @@ impl MountainCar {
         R: Rng + ?Sized,
     {
         if n_episodes == 0 {
-            return Err(EnvError::InvalidParameter {
-                name: "n_episodes",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
+            return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                "n_episodes",
+                0,
+                "must be at least 1",
+            )));
         }
         self.run(policy, Some(n_episodes), None, max_episode_len, rng)
     }
@@ -616,11 +616,11 @@ impl MountainCar {
         R: Rng + ?Sized,
     {
         if n_transitions == 0 {
-            return Err(EnvError::InvalidParameter {
-                name: "n_transitions",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
+            return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                "n_transitions",
+                0,
+                "must be at least 1",
+            )));
         }
         self.run(policy, None, Some(n_transitions), max_episode_len, rng)
     }
@@ -718,11 +718,11 @@ impl MountainCarExpert {
     /// An expert with random-action probability `ε ∈ [0, 1]`.
     pub fn new(epsilon: f64) -> Result<Self> {
         if !(0.0..=1.0).contains(&epsilon) {
-            return Err(EnvError::InvalidParameter {
-                name: "expert random-action probability",
-                value: epsilon,
-                reason: "must lie in [0, 1]",
-            });
+            return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                "expert random-action probability",
+                epsilon,
+                "must lie in [0, 1]",
+            )));
         }
         Ok(Self { epsilon })
     }

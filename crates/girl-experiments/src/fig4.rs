@@ -159,7 +159,10 @@ impl Fig4Grid {
                 "fig4 budgets must be strictly increasing".into(),
             ));
         }
-        let valid = s.gamma > 0.0 && s.gamma < 1.0 && (0.0..=1.0).contains(&s.expert_epsilon);
+        let valid = girl_mdp::Discount::new(s.gamma)
+            .and_then(|g| g.below_one("LSPI"))
+            .is_ok()
+            && (0.0..=1.0).contains(&s.expert_epsilon);
         if !valid
             || [
                 s.max_episode_steps,

@@ -49,9 +49,13 @@ pub enum GradientError {
         /// The dimension found.
         found: usize,
     },
-    /// The discount factor is not in `(0, 1]`.
-    #[error("the discount factor must be in (0, 1], got {0}")]
-    InvalidDiscount(f64),
+    /// A scalar parameter is outside its domain (the discount factor `γ ∉ (0, 1]`, checked by
+    /// [`girl_mdp::Discount::new`]).
+    #[error(transparent)]
+    InvalidParameter(#[from] girl_mdp::InvalidParameter),
+    /// An error of a policy (its score, its parameters).
+    #[error(transparent)]
+    Policy(#[from] girl_policy::PolicyError),
     /// The policy score or a reward is NaN or infinite at some step.
     #[error(
         "non-finite {quantity} component {component} at episode {episode}, step {step} ({value})"

@@ -106,7 +106,7 @@ pub struct GradientEstimate {
 /// standard errors), with the dataset's reward features as rewards and discount `gamma`.
 ///
 /// The formulas are on the [`Estimator`] variants (`docs/method.md` §3). Errors: `gamma ∉ (0, 1]`
-/// ([`GradientError::InvalidDiscount`]), policy and dataset dimensions disagreeing
+/// ([`GradientError::InvalidParameter`]), policy and dataset dimensions disagreeing
 /// ([`GradientError::DimensionMismatch`]), `N < 2` for RB and GB
 /// ([`GradientError::TooFewEpisodes`]), a non-finite score ([`GradientError::NonFinite`],
 /// naming the first such episode and step), sums that overflow ([`GradientError::Overflow`]).

@@ -306,9 +306,7 @@ where
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
 {
-    if !(gamma > 0.0 && gamma <= 1.0) {
-        return Err(GradientError::InvalidDiscount(gamma));
-    }
+    girl_mdp::Discount::new(gamma)?;
     if policy.state_dim() != data.state_dim() {
         return Err(GradientError::DimensionMismatch {
             what: "policy state dimension",

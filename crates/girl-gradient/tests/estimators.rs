@@ -496,7 +496,7 @@ fn invalid_arguments_are_typed_errors() {
         for estimator in Estimator::ALL {
             assert!(matches!(
                 jacobian(estimator, &data, &policy, gamma),
-                Err(GradientError::InvalidDiscount(g)) if g.is_nan() == gamma.is_nan()
+                Err(GradientError::InvalidParameter(p)) if p.name == "gamma"
             ));
         }
     }

@@ -1,6 +1,6 @@
 use rand::Rng;
 
-use crate::{Dataset, DatasetBuilder, MdpError, Result};
+use crate::{Dataset, DatasetBuilder, MdpError, Result, SizeLimit};
 
 /// Whether an environment step ended the episode in a terminal state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,12 +62,33 @@ pub trait StateActionFeatures {
 /// [`Transition::Terminal`]; otherwise it is truncated at `horizon` and not terminal. Each step
 /// records the pre-step state, the action and `φ(s_t, a_t)`. All randomness (initial states,
 /// actions, transitions) is drawn from `rng` in that order, step by step.
+///
+/// The dataset's size is checked against the default [`SizeLimit`] before anything is
+/// allocated ([`MdpError::TooLarge`]); [`rollout_with_limit`] takes another limit.
 pub fn rollout<E, P, R>(
     env: &E,
     policy: &P,
     n_episodes: usize,
     horizon: usize,
     rng: &mut R,
+) -> Result<Dataset>
+where
+    E: Environment + ?Sized,
+    P: ActionSampler + ?Sized,
+    R: Rng + ?Sized,
+{
+    rollout_with_limit(env, policy, n_episodes, horizon, rng, SizeLimit::default())
+}
+
+/// [`rollout`] with an explicit memory limit for the dataset
+/// (`n_episodes · horizon · (n + m + q) · 8` bytes at most).
+pub fn rollout_with_limit<E, P, R>(
+    env: &E,
+    policy: &P,
+    n_episodes: usize,
+    horizon: usize,
+    rng: &mut R,
+    limit: SizeLimit,
 ) -> Result<Dataset>
 where
     E: Environment + ?Sized,
@@ -89,6 +110,14 @@ where
         )));
     }
     let (n, m, q) = (env.state_dim(), env.action_dim(), env.feature_dim());
+    // Check the size before reserving: `n_episodes · horizon · (n + m + q)` values of 8 bytes
+    // must not overflow nor exceed the limit (a reservation failure would abort the process).
+    let per_step = n.saturating_add(m).saturating_add(q);
+    limit.check(
+        || format!("a rollout of {n_episodes} episodes x {horizon} steps x {per_step} values"),
+        &[n_episodes, horizon, per_step],
+        8,
+    )?;
     let mut builder = DatasetBuilder::new(n, m, q);
     builder.reserve(n_episodes * horizon);
     let mut state = vec![0.0; n];
@@ -192,5 +221,23 @@ mod tests {
             rollout(&Walk, &Coin, 0, 5, &mut stream(1, 0)),
             Err(MdpError::InvalidRollout(_))
         ));
+    }
+
+    #[test]
+    fn rollout_refuses_sizes_that_overflow_or_exceed_the_limit_before_allocating() {
+        // 2^64 - 1 episodes: the byte count overflows (this used to panic with "capacity
+        // overflow" inside the reservation).
+        let e = rollout(&Walk, &Coin, usize::MAX, 50, &mut stream(1, 0)).unwrap_err();
+        assert!(
+            matches!(&e, MdpError::TooLarge(t) if t.bytes.is_none()),
+            "{e:?}"
+        );
+        // 10^12 episodes: no overflow, but far above the default limit.
+        let e = rollout(&Walk, &Coin, 1_000_000_000_000, 50, &mut stream(1, 0)).unwrap_err();
+        assert!(matches!(&e, MdpError::TooLarge(t) if t.bytes == Some(1_200_000_000_000_000)));
+        assert!(e.to_string().contains("limit is 4.0 GiB"), "{e}");
+        let small = SizeLimit::new(10 * 5 * 3 * 8);
+        assert!(rollout_with_limit(&Walk, &Coin, 10, 5, &mut stream(1, 0), small).is_ok());
+        assert!(rollout_with_limit(&Walk, &Coin, 11, 5, &mut stream(1, 0), small).is_err());
     }
 }

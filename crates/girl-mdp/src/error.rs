@@ -107,4 +107,10 @@ pub enum MdpError {
     /// A rollout parameter is invalid.
     #[error("invalid rollout: {0}")]
     InvalidRollout(String),
+    /// A scalar parameter is outside its domain.
+    #[error(transparent)]
+    InvalidParameter(#[from] crate::InvalidParameter),
+    /// A requested size exceeds the memory limit or overflows.
+    #[error(transparent)]
+    TooLarge(#[from] crate::TooLarge),
 }

@@ -18,11 +18,15 @@ mod dataset;
 mod env;
 mod error;
 pub mod formats;
+mod param;
 pub mod rng;
 
 pub use dataset::{Dataset, DatasetBuilder, Episode};
-pub use env::{ActionSampler, Environment, StateActionFeatures, Transition, rollout};
+pub use env::{
+    ActionSampler, Environment, StateActionFeatures, Transition, rollout, rollout_with_limit,
+};
 pub use error::{Field, MdpError};
+pub use param::{DEFAULT_MAX_BYTES, Discount, InvalidParameter, SizeLimit, TooLarge, format_bytes};
 
 /// Result alias for this crate.
 pub type Result<T, E = MdpError> = std::result::Result<T, E>;

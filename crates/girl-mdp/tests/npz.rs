@@ -120,3 +120,108 @@ fn a_scalar_gamma_is_returned_and_checked() {
         1
     );
 }
+/// A `.npy` whose header declares `shape` of float64 but whose body holds only `body_len` zero
+/// bytes.
+fn npy_declared(shape: &str, body_len: usize) -> Vec<u8> {
+    let mut dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    out.extend_from_slice(dict.as_bytes());
+    out.resize(out.len() + body_len, 0);
+    out
+}
+
+#[test]
+fn declared_shapes_are_checked_against_each_other_and_the_limit_before_inflating() {
+    use girl_mdp::SizeLimit;
+    use girl_mdp::formats::read_demonstrations_npz_with_limit;
+    // 'obs' declares 2^27 rows (1 GiB of float64) while 'acts' and 'phi' declare 4: refused on
+    // the headers alone, naming the disagreeing array.
+    let huge = "(134217728,)";
+    let file = npz(&[
+        ("obs", npy_declared(huge, 1 << 20)),
+        ("acts", npy_declared("(4,)", 32)),
+        ("phi", npy_declared("(4,)", 32)),
+        ("episode_starts", npy_declared("(1,)", 8)),
+    ]);
+    let e = read_demonstrations_npz(file, "big.npz").unwrap_err();
+    assert_eq!(e.kind, FormatErrorKind::Dataset);
+    assert!(e.to_string().contains("'acts'"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("declares 4 rows but 'obs' declares 134217728"),
+        "{e}"
+    );
+    // Consistent declarations of 3 GiB: refused by the memory limit, not after allocating.
+    let file = npz(&[
+        ("obs", npy_declared(huge, 64)),
+        ("acts", npy_declared(huge, 64)),
+        ("phi", npy_declared(huge, 64)),
+        ("episode_starts", npy_declared("(1,)", 8)),
+    ]);
+    let e =
+        read_demonstrations_npz_with_limit(file, "big.npz", SizeLimit::new(100 << 20)).unwrap_err();
+    assert!(e.to_string().contains("limit is 100.0 MiB"), "{e}");
+    // An episode array longer than the data.
+    let file = npz(&[
+        ("obs", npy_declared("(4,)", 32)),
+        ("acts", npy_declared("(4,)", 32)),
+        ("phi", npy_declared("(4,)", 32)),
+        ("episode_starts", npy_declared(huge, 8)),
+    ]);
+    let e = read_demonstrations_npz(file, "x.npz").unwrap_err();
+    assert!(e.to_string().contains("'episode_starts'"), "{e}");
+    // A body shorter than its header declares is a truncation, not a crash.
+    let file = npz(&[
+        ("obs", npy_declared("(4,)", 8)),
+        ("acts", npy_declared("(4,)", 32)),
+        ("phi", npy_declared("(4,)", 32)),
+        ("episode_starts", npy_declared("(1,)", 8)),
+    ]);
+    let e = read_demonstrations_npz(file, "x.npz").unwrap_err();
+    assert!(e.to_string().contains("truncated"), "{e}");
+    // The same arrays with full bodies read.
+    let file = npz(&[
+        ("obs", npy_declared("(4,)", 32)),
+        ("acts", npy_declared("(4,)", 32)),
+        ("phi", npy_declared("(4,)", 32)),
+        ("episode_starts", npy_declared("(1,)", 8)),
+    ]);
+    assert_eq!(
+        read_demonstrations_npz(file, "x.npz")
+            .unwrap()
+            .total_steps(),
+        4
+    );
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(13),
+        ..proptest::prelude::ProptestConfig::default()
+    })]
+    /// Arbitrary bytes, and valid archives with one byte changed, never panic the reader.
+    #[test]
+    fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600)) {
+        let _ = read_demonstrations_npz(std::io::Cursor::new(bytes), "fuzz.npz");
+    }
+
+    #[test]
+    fn mutated_archives_never_panic(at in 0usize..2000, byte in proptest::prelude::any::<u8>()) {
+        let mut file = npz(&[
+            ("obs", npy_declared("(4,)", 32)),
+            ("acts", npy_declared("(4,)", 32)),
+            ("phi", npy_declared("(4,)", 32)),
+            ("episode_starts", npy_declared("(1,)", 8)),
+        ])
+        .into_inner();
+        let at = at % file.len();
+        file[at] = byte;
+        let _ = read_demonstrations_npz(std::io::Cursor::new(file), "fuzz.npz");
+    }
+}

@@ -135,6 +135,16 @@ impl PolynomialBasis {
                  (got {state_dim} and {degree})"
             )));
         }
+        if state_dim
+            .checked_mul(degree)
+            .and_then(|k| k.checked_add(1))
+            .is_none()
+        {
+            return Err(PolicyError::Dimension(format!(
+                "a polynomial basis of degree {degree} in {state_dim} dimensions has more than \
+                 2^64 components"
+            )));
+        }
         Ok(Self { state_dim, degree })
     }
 

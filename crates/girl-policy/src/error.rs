@@ -84,16 +84,12 @@ pub enum PolicyError {
     /// Per-step weights are invalid (wrong count, negative, non-finite or all zero).
     #[error("invalid sample weights: {0}")]
     InvalidWeights(String),
-    /// A fitting hyper-parameter is out of its domain.
-    #[error("invalid value {value} for {name}: {reason}")]
-    InvalidHyperParameter {
-        /// Parameter name.
-        name: &'static str,
-        /// The value given.
-        value: f64,
-        /// The valid domain.
-        reason: &'static str,
-    },
+    /// A scalar parameter (a fitting hyper-parameter, a temperature) is out of its domain.
+    #[error(transparent)]
+    InvalidParameter(#[from] girl_mdp::InvalidParameter),
+    /// An error of the data layer (a dataset, a size limit).
+    #[error(transparent)]
+    Mdp(#[from] girl_mdp::MdpError),
     /// A matrix decomposition failed (e.g. a Hessian that is not positive definite).
     #[error("linear algebra failure: {0}")]
     Linalg(String),

@@ -77,8 +77,8 @@ impl MeanModel {
             MeanModel::Linear {
                 state_dim,
                 action_dim,
-            } => state_dim * action_dim,
-            MeanModel::Features { basis, action_dim } => basis.dim() * action_dim,
+            } => state_dim.saturating_mul(*action_dim),
+            MeanModel::Features { basis, action_dim } => basis.dim().saturating_mul(*action_dim),
         }
     }
 

@@ -98,6 +98,7 @@ pub struct GaussianMle {
     ridge: f64,
     max_covariance_iterations: usize,
     covariance_tolerance: f64,
+    size_limit: girl_mdp::SizeLimit,
 }
 
 /// The result of a [`GaussianMle`] fit.
@@ -145,7 +146,16 @@ impl GaussianMle {
             ridge: 0.0,
             max_covariance_iterations: 100,
             covariance_tolerance: 1e-12,
+            size_limit: girl_mdp::SizeLimit::default(),
         }
+    }
+
+    /// Sets the memory limit for the fit's matrices (the `max(T, q + m) × (q + m)` design and
+    /// the `d × d` parameter covariance), checked before they are allocated
+    /// ([`PolicyError::Mdp`] wrapping [`girl_mdp::MdpError::TooLarge`]).
+    pub fn with_size_limit(mut self, limit: girl_mdp::SizeLimit) -> Self {
+        self.size_limit = limit;
+        self
     }
 
     /// Sets the ridge `λ ≥ 0` (see the module documentation for the penalty's exact form).
@@ -194,28 +204,56 @@ impl GaussianMle {
 
     fn check(&self, data: &Dataset) -> Result<()> {
         if !(self.ridge.is_finite() && self.ridge >= 0.0) {
-            return Err(PolicyError::InvalidHyperParameter {
-                name: "ridge",
-                value: self.ridge,
-                reason: "must be finite and non-negative",
-            });
+            return Err(PolicyError::InvalidParameter(
+                girl_mdp::InvalidParameter::new(
+                    "ridge",
+                    self.ridge,
+                    "must be finite and non-negative",
+                ),
+            ));
         }
         if !(self.covariance_tolerance.is_finite() && self.covariance_tolerance > 0.0) {
-            return Err(PolicyError::InvalidHyperParameter {
-                name: "covariance_tolerance",
-                value: self.covariance_tolerance,
-                reason: "must be finite and positive",
-            });
+            return Err(PolicyError::InvalidParameter(
+                girl_mdp::InvalidParameter::new(
+                    "covariance_tolerance",
+                    self.covariance_tolerance,
+                    "must be finite and positive",
+                ),
+            ));
         }
         if self.max_covariance_iterations == 0 {
-            return Err(PolicyError::InvalidHyperParameter {
-                name: "max_covariance_iterations",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
+            return Err(PolicyError::InvalidParameter(
+                girl_mdp::InvalidParameter::new(
+                    "max_covariance_iterations",
+                    0,
+                    "must be at least 1",
+                ),
+            ));
         }
-        // Validates the mean model's dimensions (and a fixed covariance) once.
+        // Sizes first (overflow-checked): a basis of huge degree must fail here with a typed
+        // error, not abort in an allocation.
         let m = self.mean.action_dim();
+        let (q, d) = (self.shared_dim(), self.mean.n_params());
+        let rows = data.total_steps().max(q.saturating_add(m));
+        let design = self.size_limit.check(
+            || {
+                format!(
+                    "the Gaussian MLE design matrix ({rows} x {} values)",
+                    q.saturating_add(m)
+                )
+            },
+            &[rows, q.saturating_add(m)],
+            8,
+        );
+        let covariance = self.size_limit.check(
+            || format!("the Gaussian MLE parameter covariance ({d} x {d} values)"),
+            &[d, d],
+            8,
+        );
+        design
+            .and(covariance)
+            .map_err(|e| PolicyError::Mdp(e.into()))?;
+        // Validates the mean model's dimensions (and a fixed covariance) once.
         let probe_cov = match &self.covariance {
             CovarianceFit::Fixed(c) => c.clone(),
             _ => CovarianceFit::fixed_isotropic(m, 1.0).into_fixed(),
@@ -920,6 +958,29 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_huge_basis_is_refused_before_allocating() {
+        // Degree 100000 in one dimension: a 100002 x 100002 design (80 GB); used to abort in an
+        // allocation.
+        let expert =
+            GaussianPolicy::new(MeanModel::Diagonal { dim: 1 }, vec![0.5], vec![1.0]).unwrap();
+        let data = simulate(&expert, 2, 5, 3, uniform(-1.0, 1.0));
+        let huge = MeanModel::features(PolynomialBasis::new(1, 100_000).unwrap());
+        let e = GaussianMle::new(huge, CovarianceFit::Isotropic)
+            .fit(&data)
+            .unwrap_err();
+        assert!(
+            matches!(&e, PolicyError::Mdp(girl_mdp::MdpError::TooLarge(t)) if t.bytes == Some(100_002 * 100_002 * 8)),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("design matrix"), "{e}");
+        // A degree whose component count overflows is refused by the basis itself.
+        assert!(matches!(
+            PolynomialBasis::new(2, usize::MAX),
+            Err(PolicyError::Dimension(_))
+        ));
+    }
+
+    #[test]
     fn mismatched_data_and_bad_options_are_typed_errors() {
         let expert = GaussianPolicy::new(
             MeanModel::Diagonal { dim: 2 },
@@ -953,7 +1014,7 @@ pub(crate) mod tests {
             GaussianMle::new(diag.clone(), CovarianceFit::Full)
                 .with_ridge(-1.0)
                 .fit(&data),
-            Err(PolicyError::InvalidHyperParameter { name: "ridge", .. })
+            Err(PolicyError::InvalidParameter(p)) if p.name == "ridge"
         ));
         assert!(matches!(
             GaussianMle::new(diag, CovarianceFit::Fixed(vec![1.0])).fit(&data),

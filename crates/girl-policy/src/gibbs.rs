@@ -55,11 +55,13 @@ impl GibbsPolicy {
         }
         let features = ActionBlockBasis::new(basis, n_actions, Some(reference))?;
         if !(temperature.is_finite() && temperature > 0.0) {
-            return Err(PolicyError::InvalidHyperParameter {
-                name: "temperature",
-                value: temperature,
-                reason: "must be finite and positive",
-            });
+            return Err(PolicyError::InvalidParameter(
+                girl_mdp::InvalidParameter::new(
+                    "temperature",
+                    temperature,
+                    "must be finite and positive",
+                ),
+            ));
         }
         check_params(girl_mdp::StateActionFeatures::dim(&features), &theta)?;
         Ok(Self {
@@ -455,10 +457,7 @@ mod tests {
         );
         assert!(matches!(
             GibbsPolicy::new(LinearBasis::new(1).unwrap(), 2, 0, 0.0, vec![0.0]),
-            Err(PolicyError::InvalidHyperParameter {
-                name: "temperature",
-                ..
-            })
+            Err(PolicyError::InvalidParameter(p)) if p.name == "temperature"
         ));
         assert!(matches!(
             GibbsPolicy::new(LinearBasis::new(1).unwrap(), 1, 0, 1.0, vec![]),

@@ -149,18 +149,22 @@ impl GibbsMle {
 
     fn check(&self) -> Result<()> {
         if !(self.l2_penalty.is_finite() && self.l2_penalty >= 0.0) {
-            return Err(PolicyError::InvalidHyperParameter {
-                name: "l2_penalty",
-                value: self.l2_penalty,
-                reason: "must be finite and non-negative",
-            });
+            return Err(PolicyError::InvalidParameter(
+                girl_mdp::InvalidParameter::new(
+                    "l2_penalty",
+                    self.l2_penalty,
+                    "must be finite and non-negative",
+                ),
+            ));
         }
         if !(self.gradient_tolerance.is_finite() && self.gradient_tolerance > 0.0) {
-            return Err(PolicyError::InvalidHyperParameter {
-                name: "gradient_tolerance",
-                value: self.gradient_tolerance,
-                reason: "must be finite and positive",
-            });
+            return Err(PolicyError::InvalidParameter(
+                girl_mdp::InvalidParameter::new(
+                    "gradient_tolerance",
+                    self.gradient_tolerance,
+                    "must be finite and positive",
+                ),
+            ));
         }
         Ok(())
     }
@@ -567,16 +571,13 @@ mod tests {
             GibbsMle::default()
                 .with_l2_penalty(-1.0)
                 .fit(&template, &ok),
-            Err(PolicyError::InvalidHyperParameter {
-                name: "l2_penalty",
-                ..
-            })
+            Err(PolicyError::InvalidParameter(p)) if p.name == "l2_penalty"
         ));
         assert!(matches!(
             GibbsMle::default()
                 .with_gradient_tolerance(0.0)
                 .fit(&template, &ok),
-            Err(PolicyError::InvalidHyperParameter { .. })
+            Err(PolicyError::InvalidParameter(_))
         ));
         let mut b = DatasetBuilder::new(1, 1, 1);
         b.push_step(&[0.0], &[0.0], &[0.0]).unwrap();

@@ -136,10 +136,12 @@ pub fn error_bound(d: &Mat<f64>, epsilons: &[f64]) -> Result<ErrorBound> {
         });
     }
     if epsilons.iter().any(|e| !(e.is_finite() && *e >= 0.0)) {
-        return Err(SolveError::InvalidParameter {
-            name: "epsilons",
-            reason: "every ε_i must be finite and >= 0".into(),
-        });
+        return Err(SolveError::InvalidParameter(
+            girl_mdp::InvalidParameter::without_value(
+                "epsilons",
+                "every ε_i must be finite and >= 0",
+            ),
+        ));
     }
     let rho = inradius(d)?;
     let epsilon_bar = epsilons.iter().copied().fold(0.0, f64::max);
@@ -164,31 +166,36 @@ pub fn data_driven_epsilon(
 ) -> Result<Vec<f64>> {
     let q = covariances.len();
     if q == 0 {
-        return Err(SolveError::InvalidParameter {
-            name: "covariances",
-            reason: "at least one covariance matrix is needed".into(),
-        });
+        return Err(SolveError::InvalidParameter(
+            girl_mdp::InvalidParameter::without_value(
+                "covariances",
+                "at least one covariance matrix is needed",
+            ),
+        ));
     }
     if n_episodes == 0 {
-        return Err(SolveError::InvalidParameter {
-            name: "n_episodes",
-            reason: "must be at least 1".into(),
-        });
+        return Err(SolveError::InvalidParameter(
+            girl_mdp::InvalidParameter::without_value("n_episodes", "must be at least 1"),
+        ));
     }
     if !(delta > 0.0 && delta < 1.0) {
-        return Err(SolveError::InvalidParameter {
-            name: "delta",
-            reason: format!("must be in (0, 1), got {delta}"),
-        });
+        return Err(SolveError::InvalidParameter(
+            girl_mdp::InvalidParameter::without_value(
+                "delta",
+                format!("must be in (0, 1), got {delta}"),
+            ),
+        ));
     }
     covariances
         .iter()
         .map(|c| {
             if c.nrows() != c.ncols() {
-                return Err(SolveError::InvalidParameter {
-                    name: "covariances",
-                    reason: format!("{} x {} is not square", c.nrows(), c.ncols()),
-                });
+                return Err(SolveError::InvalidParameter(
+                    girl_mdp::InvalidParameter::without_value(
+                        "covariances",
+                        format!("{} x {} is not square", c.nrows(), c.ncols()),
+                    ),
+                ));
             }
             check_finite(c.as_ref(), "a covariance matrix")?;
             let tr: f64 = (0..c.nrows()).map(|i| c[(i, i)]).sum();

@@ -205,7 +205,11 @@ impl IntentionClustering {
     }
 
     fn check(&self, agents: &[IntentionAgent]) -> Result<usize> {
-        let bad = |name, reason: String| Err(SolveError::InvalidParameter { name, reason });
+        let bad = |name, reason: String| {
+            Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(name, reason),
+            ))
+        };
         if agents.is_empty() {
             return bad("agents", "at least one agent is needed".into());
         }
@@ -493,10 +497,9 @@ pub fn select_clusters(
     base: &IntentionClustering,
 ) -> Result<(Vec<ClusterCount>, usize)> {
     if k_max == 0 {
-        return Err(SolveError::InvalidParameter {
-            name: "k_max",
-            reason: "must be at least 1".into(),
-        });
+        return Err(SolveError::InvalidParameter(
+            girl_mdp::InvalidParameter::without_value("k_max", "must be at least 1"),
+        ));
     }
     let n: usize = agents.iter().map(|a| a.objective.n_params()).sum();
     let q = agents.first().map_or(1, |a| a.n_features());

@@ -128,10 +128,12 @@ where
         ),
         Err((FailStatus::RoundoffLimited, x, fx)) => (SearchTermination::RoundoffLimited, x, fx),
         Err((status, _, _)) => {
-            return Err(SolveError::InvalidParameter {
-                name: "COBYLA",
-                reason: format!("the search failed ({status:?})"),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "COBYLA",
+                    format!("the search failed ({status:?})"),
+                ),
+            ));
         }
     };
     Ok(CobylaOutcome {

@@ -31,17 +31,34 @@ pub enum SolveError {
         /// Number found in the other input.
         found: usize,
     },
-    /// Feature pre-processing (docs/method.md §4 step 2) dropped every feature.
-    #[error("feature pre-processing dropped every reward feature")]
-    AllFeaturesDropped,
-    /// A parameter is outside its valid range.
-    #[error("invalid parameter `{name}`: {reason}")]
-    InvalidParameter {
-        /// Parameter name.
-        name: &'static str,
-        /// What is wrong.
-        reason: String,
+    /// Every entry of the Jacobian is exactly 0: every weight vector is a solution, so there
+    /// is nothing to recover (e.g. every state of the demonstrations is 0, or the scores
+    /// underflowed).
+    #[error(
+        "the Jacobian D ({rows} x {cols}) is exactly zero: the demonstrations carry no gradient \
+         information (are all states zero, or is the policy's covariance so large that every \
+         score underflows?), so every weight vector explains them"
+    )]
+    ZeroJacobian {
+        /// `d`.
+        rows: usize,
+        /// `q`.
+        cols: usize,
     },
+    /// Feature pre-processing (docs/method.md §4 step 2) dropped every feature.
+    #[error(
+        "feature pre-processing (docs/method.md §4 step 2) dropped every reward feature: {}",
+        crate::preprocess::list_drops(dropped)
+    )]
+    AllFeaturesDropped {
+        /// Each feature with the rule that dropped it.
+        dropped: Vec<crate::DroppedFeature>,
+    },
+    /// A parameter is outside its valid range (one shape across the crates:
+    /// [`girl_mdp::InvalidParameter`]; the discount factor is checked by
+    /// [`girl_mdp::Discount::new`]).
+    #[error(transparent)]
+    InvalidParameter(#[from] girl_mdp::InvalidParameter),
     /// A matrix decomposition failed (faer's SVD did not converge).
     #[error("decomposition failed: {0}")]
     Decomposition(String),
@@ -52,4 +69,10 @@ pub enum SolveError {
     /// The policy-gradient estimator failed during a paper-faithful GIRL evaluation.
     #[error("gradient estimation failed: {0}")]
     Gradient(#[from] girl_gradient::GradientError),
+    /// An error of a policy (a fitted or evaluated policy, its parameters).
+    #[error(transparent)]
+    Policy(#[from] girl_policy::PolicyError),
+    /// An error of the data layer (a dataset, a size limit).
+    #[error(transparent)]
+    Mdp(#[from] girl_mdp::MdpError),
 }

@@ -271,10 +271,12 @@ impl Domain {
                 .zip(upper)
                 .any(|(l, u)| !(l.is_finite() && u.is_finite() && l <= u))
             {
-                return Err(SolveError::InvalidParameter {
-                    name: "box bounds",
-                    reason: "bounds must be finite with lower <= upper".into(),
-                });
+                return Err(SolveError::InvalidParameter(
+                    girl_mdp::InvalidParameter::without_value(
+                        "box bounds",
+                        "bounds must be finite with lower <= upper",
+                    ),
+                ));
             }
         }
         Ok(())
@@ -558,49 +560,47 @@ impl GeneralGirl {
     }
 
     fn check(&self, q: usize) -> Result<()> {
-        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "gamma",
-                reason: format!("must be in (0, 1], got {}", self.gamma),
-            });
-        }
+        girl_mdp::Discount::new(self.gamma)?;
         if q == 0 {
-            return Err(SolveError::InvalidParameter {
-                name: "reward",
-                reason: "the reward has no parameters".into(),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value("reward", "the reward has no parameters"),
+            ));
         }
         if self.max_evaluations < q + 1 {
-            return Err(SolveError::InvalidParameter {
-                name: "max_evaluations",
-                reason: format!("must be at least q + 1 = {}", q + 1),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "max_evaluations",
+                    format!("must be at least q + 1 = {}", q + 1),
+                ),
+            ));
         }
         if !(self.spread_tol.is_finite() && self.spread_tol >= 0.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "spread_tol",
-                reason: format!("must be finite and >= 0, got {}", self.spread_tol),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "spread_tol",
+                    format!("must be finite and >= 0, got {}", self.spread_tol),
+                ),
+            ));
         }
         for (name, tol) in [("xtol_rel", self.xtol_rel), ("ftol_rel", self.ftol_rel)] {
             if !(tol.is_finite() && tol >= 0.0) {
-                return Err(SolveError::InvalidParameter {
-                    name,
-                    reason: format!("must be finite and >= 0, got {tol}"),
-                });
+                return Err(SolveError::InvalidParameter(
+                    girl_mdp::InvalidParameter::new(name, tol, "must be finite and >= 0"),
+                ));
             }
         }
         if !(self.initial_step.is_finite() && self.initial_step > 0.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "initial_step",
-                reason: format!("must be finite and > 0, got {}", self.initial_step),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "initial_step",
+                    format!("must be finite and > 0, got {}", self.initial_step),
+                ),
+            ));
         }
         if self.starts == Some(0) {
-            return Err(SolveError::InvalidParameter {
-                name: "starts",
-                reason: "must be at least 1".into(),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value("starts", "must be at least 1"),
+            ));
         }
         self.domain.check(q)
     }

@@ -6,8 +6,8 @@ use girl_mdp::Dataset;
 use crate::linalg::{mat_vec, select_columns};
 use crate::lp::{LpStatus, solve_standard};
 use crate::preprocess::{
-    DroppedFeature, FeatureSelection, PreprocessOptions, check_jacobian, preprocess_dataset,
-    preprocess_jacobian,
+    DroppedFeature, FeatureSelection, PreprocessOptions, check_jacobian, check_not_zero,
+    preprocess_dataset, preprocess_jacobian,
 };
 use crate::qp::simplex_least_squares;
 use crate::{Result, SolveError};
@@ -165,22 +165,25 @@ impl Girl {
     fn check(&self) -> Result<()> {
         self.preprocess.check()?;
         if !(self.exponent.is_finite() && self.exponent >= 1.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "exponent",
-                reason: format!("must be >= 1, got {}", self.exponent),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "exponent",
+                    format!("must be >= 1, got {}", self.exponent),
+                ),
+            ));
         }
         if !(self.delta_rel.is_finite() && self.delta_rel > 0.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "delta_rel",
-                reason: format!("must be finite and > 0, got {}", self.delta_rel),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "delta_rel",
+                    format!("must be finite and > 0, got {}", self.delta_rel),
+                ),
+            ));
         }
         if self.max_iterations == 0 {
-            return Err(SolveError::InvalidParameter {
-                name: "max_iterations",
-                reason: "must be at least 1".into(),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value("max_iterations", "must be at least 1"),
+            ));
         }
         Ok(())
     }
@@ -196,6 +199,8 @@ impl Girl {
     /// GIRL on a Jacobian alone, with the pre-processing of §4 step 2b.
     pub fn solve(&self, d: &Mat<f64>) -> Result<GirlResult> {
         self.check()?;
+        check_jacobian(d.as_ref())?;
+        check_not_zero(d.as_ref())?;
         let selection = preprocess_jacobian(d.as_ref(), &self.preprocess)?;
         self.solve_selected(d, selection)
     }
@@ -231,6 +236,7 @@ impl Girl {
     }
 
     fn solve_selected(&self, d: &Mat<f64>, selection: FeatureSelection) -> Result<GirlResult> {
+        check_not_zero(d.as_ref())?;
         let q = d.ncols();
         let kept = selection.kept.clone();
         let dk = select_columns(d.as_ref(), &kept);

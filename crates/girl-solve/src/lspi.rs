@@ -74,10 +74,10 @@ pub struct Transitions {
 }
 
 fn invalid(name: &'static str, reason: impl Into<String>) -> SolveError {
-    SolveError::InvalidParameter {
+    SolveError::InvalidParameter(girl_mdp::InvalidParameter::without_value(
         name,
-        reason: reason.into(),
-    }
+        reason.into(),
+    ))
 }
 
 impl Transitions {
@@ -535,15 +535,7 @@ impl Lspi {
     }
 
     fn check(&self) -> Result<()> {
-        if !(self.gamma > 0.0 && self.gamma < 1.0) {
-            return Err(invalid(
-                "gamma",
-                format!(
-                    "LSPI with absorbing goals needs 0 < gamma < 1, got {}",
-                    self.gamma
-                ),
-            ));
-        }
+        girl_mdp::Discount::new(self.gamma)?.below_one("LSPI with absorbing goals")?;
         for (name, v) in [
             ("ridge", self.ridge),
             ("weight_tolerance", self.weight_tolerance),

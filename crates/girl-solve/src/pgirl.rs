@@ -6,8 +6,8 @@ use girl_mdp::Dataset;
 use crate::linalg::{RANK_EPS, mat_vec, norm2, numerical_rank, right_svd, select_columns};
 use crate::lp::{LpStatus, solve_standard};
 use crate::preprocess::{
-    DroppedFeature, FeatureSelection, PreprocessOptions, check_jacobian, preprocess_dataset,
-    preprocess_jacobian,
+    DroppedFeature, FeatureSelection, PreprocessOptions, check_jacobian, check_not_zero,
+    preprocess_dataset, preprocess_jacobian, rescaled_if_extreme,
 };
 use crate::qp::simplex_least_squares;
 use crate::simplex::{SIGN_ZERO_TOL, normalize_to_simplex};
@@ -232,10 +232,9 @@ impl Pgirl {
             ("lp_feasibility_tol", self.lp_feasibility_tol),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SolveError::InvalidParameter {
-                    name,
-                    reason: format!("must be finite and >= 0, got {v}"),
-                });
+                return Err(SolveError::InvalidParameter(
+                    girl_mdp::InvalidParameter::new(name, v, "must be finite and >= 0"),
+                ));
             }
         }
         Ok(())
@@ -244,6 +243,8 @@ impl Pgirl {
     /// PGIRL on a Jacobian alone (`d × q`), with the pre-processing of §4 step 2b.
     pub fn solve(&self, d: &Mat<f64>) -> Result<PgirlResult> {
         self.check()?;
+        check_jacobian(d.as_ref())?;
+        check_not_zero(d.as_ref())?;
         let selection = preprocess_jacobian(d.as_ref(), &self.preprocess)?;
         self.solve_selected(d.as_ref(), selection, None)
     }
@@ -286,6 +287,9 @@ impl Pgirl {
         selection: FeatureSelection,
         n_episodes: Option<usize>,
     ) -> Result<PgirlResult> {
+        check_not_zero(d)?;
+        let rescaled = rescaled_if_extreme(d);
+        let d = rescaled.as_ref().map_or(d, |m| m.as_ref());
         let q = d.ncols();
         if let NullSpaceSelection::MaxExpertValue { mu } = &self.selection {
             if mu.len() != q {
@@ -427,12 +431,7 @@ impl Pgirl {
 /// The expert's discounted feature expectation `μ̂ = (1/N) Σ_i Σ_t γᵗ φ(s_t, a_t)` (docs/method.md §8,
 /// the objective of `MaxExpertValue`), length `q`.
 pub fn expert_feature_expectations(data: &Dataset, gamma: f64) -> Result<Vec<f64>> {
-    if !(gamma > 0.0 && gamma <= 1.0) {
-        return Err(SolveError::InvalidParameter {
-            name: "gamma",
-            reason: format!("must be in (0, 1], got {gamma}"),
-        });
-    }
+    girl_mdp::Discount::new(gamma)?;
     let q = data.feature_dim();
     let mut mu = vec![0.0; q];
     for ep in data.episodes() {

@@ -21,7 +21,7 @@ pub enum DropReason {
     /// §4 step 2a: the per-step feature column is identically 0 in the data.
     ZeroInData,
     /// §4 step 2a: the feature is constant over all steps (max |φ_r − φ_r(first step)| ≤
-    /// `constant_tol`·max(1, max |φ_r|)), and all episodes have the same length and none is
+    /// `constant_tol`·max |φ_r|), and all episodes have the same length and none is
     /// terminal (otherwise a constant feature rewards episode length and is kept).
     ConstantInData {
         /// The constant value (first step).
@@ -76,6 +76,23 @@ impl std::fmt::Display for DropReason {
             ),
         }
     }
+}
+
+impl std::fmt::Display for DroppedFeature {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "phi{}: {}", self.index, self.reason)
+    }
+}
+
+/// Lists the dropped features of an [`SolveError::AllFeaturesDropped`] (the first 8, then a
+/// count).
+pub(crate) fn list_drops(dropped: &[DroppedFeature]) -> String {
+    const SHOWN: usize = 8;
+    let mut s: Vec<String> = dropped.iter().take(SHOWN).map(|d| d.to_string()).collect();
+    if dropped.len() > SHOWN {
+        s.push(format!("and {} more", dropped.len() - SHOWN));
+    }
+    s.join("; ")
 }
 
 /// One removed feature: its index in the original numbering `0..q` and the rule that removed it.
@@ -136,10 +153,9 @@ impl PreprocessOptions {
             ("pivot_tie_tol", self.pivot_tie_tol),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SolveError::InvalidParameter {
-                    name,
-                    reason: format!("must be finite and >= 0, got {v}"),
-                });
+                return Err(SolveError::InvalidParameter(
+                    girl_mdp::InvalidParameter::new(name, v, "must be finite and >= 0"),
+                ));
             }
         }
         Ok(())
@@ -161,12 +177,16 @@ impl FeatureSelection {
     /// Checks that the selection fits a problem with `q` features: kept indices increasing,
     /// in range, and disjoint from the dropped ones, at least one kept.
     pub(crate) fn check_against(&self, q: usize) -> Result<()> {
-        let bad = |reason: String| SolveError::InvalidParameter {
-            name: "selection",
-            reason,
+        let bad = |reason: String| {
+            SolveError::InvalidParameter(girl_mdp::InvalidParameter::without_value(
+                "selection",
+                reason,
+            ))
         };
         if self.kept.is_empty() {
-            return Err(SolveError::AllFeaturesDropped);
+            return Err(SolveError::AllFeaturesDropped {
+                dropped: self.dropped.clone(),
+            });
         }
         if self.kept.windows(2).any(|w| w[0] >= w[1]) {
             return Err(bad("kept indices must be strictly increasing".into()));
@@ -196,7 +216,7 @@ impl FeatureSelection {
         }
         let kept: Vec<usize> = (0..q).filter(|&r| !is_dropped[r]).collect();
         if kept.is_empty() {
-            return Err(SolveError::AllFeaturesDropped);
+            return Err(SolveError::AllFeaturesDropped { dropped });
         }
         Ok(Self { kept, dropped })
     }
@@ -256,7 +276,9 @@ pub fn preprocess_jacobian(
 /// step-major), in this order:
 /// 1. drop feature r if its column is identically 0 (every entry exactly 0);
 /// 2. if all episodes have the same length and none is terminal, drop r if it is constant:
-///    `max_t |φ_r(t) − φ_r(0)| ≤ constant_tol·max(1, max_t |φ_r(t)|)`;
+///    `max_t |φ_r(t) − φ_r(0)| ≤ constant_tol·max_t |φ_r(t)|` (relative, with no absolute
+///    floor, so that the selection is invariant to the scale of each feature: data scaled by
+///    `1e-30` keep the features they kept at scale 1);
 /// 3. column-pivoted QR of the remaining columns scaled to unit norm: at each step the column
 ///    with the largest residual norm is chosen (near-ties within `pivot_tie_tol` → lowest
 ///    index); once that residual is ≤ `dependence_tol`, it and every remaining column depend on
@@ -308,7 +330,7 @@ pub fn preprocess_dataset(
                 index: r,
                 reason: DropReason::ZeroInData,
             });
-        } else if constant_test && spread[r] <= options.constant_tol * max_abs[r].max(1.0) {
+        } else if constant_test && spread[r] <= options.constant_tol * max_abs[r] {
             dropped.push(DroppedFeature {
                 index: r,
                 reason: DropReason::ConstantInData { value: first[r] },
@@ -484,6 +506,41 @@ fn householder_in_place(a: &mut [f64], m: usize, c: usize) {
     }
 }
 
+/// Refuses a Jacobian whose every entry is exactly 0 ([`SolveError::ZeroJacobian`]): every
+/// weight vector is then a solution, and returning one would dress up a degenerate problem
+/// (e.g. demonstrations whose states are all 0, where the score `Σ⁻¹(a − Ks)s` vanishes).
+pub(crate) fn check_not_zero(d: MatRef<'_, f64>) -> Result<()> {
+    if (0..d.ncols()).all(|j| (0..d.nrows()).all(|i| d[(i, j)] == 0.0)) {
+        return Err(SolveError::ZeroJacobian {
+            rows: d.nrows(),
+            cols: d.ncols(),
+        });
+    }
+    Ok(())
+}
+
+/// `d` multiplied by the power of two that brings its largest entry to `[1, 2)`, when that
+/// entry is so small (below `2^-400`) or so large (above `2^400`) that the Gram products of the
+/// solvers would underflow or overflow; `None` otherwise (the common case, left bit-identical).
+/// A positive scale changes neither the null space nor the simplex minimizer, so the weights
+/// are those of `d`. This is where a policy covariance of `1e300·I` lost every digit: its
+/// scores are ~1e-300, `DᵀD` underflowed to 0 and PGIRL returned a vertex of the simplex.
+pub(crate) fn rescaled_if_extreme(d: MatRef<'_, f64>) -> Option<faer::Mat<f64>> {
+    let max = (0..d.ncols())
+        .flat_map(|j| (0..d.nrows()).map(move |i| d[(i, j)].abs()))
+        .fold(0.0f64, f64::max);
+    if !(max > 0.0 && max.is_finite()) || (2f64.powi(-400)..=2f64.powi(400)).contains(&max) {
+        return None;
+    }
+    // 2^-e with e = floor(log2 max), built in two steps so that neither factor over/underflows.
+    let e = max.log2().floor() as i32;
+    let (half, rest) = (-e / 2, -e - (-e / 2));
+    let (s1, s2) = (2f64.powi(half), 2f64.powi(rest));
+    Some(faer::Mat::from_fn(d.nrows(), d.ncols(), |i, j| {
+        d[(i, j)] * s1 * s2
+    }))
+}
+
 pub(crate) fn check_jacobian(d: MatRef<'_, f64>) -> Result<()> {
     if d.nrows() == 0 || d.ncols() == 0 {
         return Err(SolveError::EmptyJacobian {
@@ -551,7 +608,22 @@ mod tests {
         let d = Mat::<f64>::zeros(2, 3);
         assert_eq!(
             preprocess_jacobian(d.as_ref(), &PreprocessOptions::default()),
-            Err(SolveError::AllFeaturesDropped)
+            Err(SolveError::AllFeaturesDropped {
+                dropped: (0..3)
+                    .map(|index| DroppedFeature {
+                        index,
+                        reason: DropReason::ZeroGradient { relative_norm: 0.0 }
+                    })
+                    .collect()
+            })
+        );
+        let e = preprocess_jacobian(d.as_ref(), &PreprocessOptions::default()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "feature pre-processing (docs/method.md §4 step 2) dropped every reward feature: \
+             phi0: zero gradient, ‖D_r‖/max ‖D_s‖ = 0.000e0 (§4 step 2b); phi1: zero gradient, \
+             ‖D_r‖/max ‖D_s‖ = 0.000e0 (§4 step 2b); phi2: zero gradient, ‖D_r‖/max ‖D_s‖ = \
+             0.000e0 (§4 step 2b)"
         );
     }
 
@@ -580,6 +652,80 @@ mod tests {
         let d = ds(feats, 5, vec![0, 3, 6], vec![true, false]);
         let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
         assert!(sel.kept.contains(&2));
+    }
+
+    #[test]
+    fn data_scaled_by_1e_minus_30_keeps_its_features() {
+        // The data of `data_rules_zero_constant_dependent` at scale 1e-30 (and 1e30, 1e-300):
+        // the same selection. The constant test used an absolute floor max(1, max |φ|) and
+        // dropped every feature at 1e-30.
+        let f0 = [1.0, 2.0, 0.5, -1.0, 0.0, 3.0];
+        let f4 = [0.2, -0.1, 0.7, 0.4, 1.0, -2.0];
+        let row = |t: usize| [f0[t], 0.0, 2.0, 3.0 * f0[t] - f4[t], f4[t]];
+        let reference = {
+            let feats: Vec<f64> = (0..6).flat_map(row).collect();
+            preprocess_dataset(
+                &ds(feats, 5, vec![0, 3, 6], vec![false, false]),
+                &PreprocessOptions::default(),
+            )
+            .unwrap()
+        };
+        for scale in [1e-30, 1e30, 1e-300, 1e300] {
+            let feats: Vec<f64> = (0..6).flat_map(|t| row(t).map(|v| v * scale)).collect();
+            let d = ds(feats, 5, vec![0, 3, 6], vec![false, false]);
+            let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
+            assert_eq!(sel.kept, reference.kept, "scale {scale}");
+            let idx: Vec<usize> = sel.dropped.iter().map(|x| x.index).collect();
+            let ref_idx: Vec<usize> = reference.dropped.iter().map(|x| x.index).collect();
+            assert_eq!(idx, ref_idx, "scale {scale}");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 128,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(12),
+            ..proptest::prelude::ProptestConfig::default()
+        })]
+        /// Pre-processing of the data is invariant to the scale of each feature: multiplying
+        /// feature r by any c_r ∈ [1e-30, 1e30] keeps and drops the same features, for every
+        /// rule (zero, constant, linearly dependent, independent).
+        #[test]
+        fn data_preprocessing_is_invariant_to_each_features_scale(
+            values in proptest::collection::vec(-10.0f64..10.0, 24),
+            exponents in proptest::collection::vec(-30i32..=30, 5),
+            mantissas in proptest::collection::vec(1.0f64..10.0, 5),
+            constant in -5.0f64..5.0,
+        ) {
+            // 2 episodes x 6 steps; features: varying, zero, constant, dependent (f0 - 2 f4),
+            // varying.
+            let build = |scales: &[f64]| {
+                let mut feats = Vec::new();
+                for t in 0..12 {
+                    let (a, b) = (values[t], values[12 + t]);
+                    let raw = [a, 0.0, constant, a - 2.0 * b, b];
+                    feats.extend(raw.iter().zip(scales).map(|(v, c)| v * c));
+                }
+                ds(feats, 5, vec![0, 6, 12], vec![false, false])
+            };
+            let opts = PreprocessOptions::default();
+            let base = preprocess_dataset(&build(&[1.0; 5]), &opts);
+            let scales: Vec<f64> = exponents
+                .iter()
+                .zip(&mantissas)
+                .map(|(&e, &m)| m * 10f64.powi(e))
+                .collect();
+            let scaled = preprocess_dataset(&build(&scales), &opts);
+            match (base, scaled) {
+                (Ok(a), Ok(b)) => {
+                    proptest::prop_assert_eq!(&a.kept, &b.kept);
+                    let ia: Vec<usize> = a.dropped.iter().map(|x| x.index).collect();
+                    let ib: Vec<usize> = b.dropped.iter().map(|x| x.index).collect();
+                    proptest::prop_assert_eq!(ia, ib);
+                }
+                (a, b) => proptest::prop_assert!(false, "{a:?} vs {b:?}"),
+            }
+        }
     }
 
     #[test]

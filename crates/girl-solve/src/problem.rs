@@ -291,17 +291,15 @@ impl<'a, P: DifferentiablePolicy + ?Sized> IrlProblem<'a, P> {
     }
 
     fn check(&self) -> Result<()> {
-        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "gamma",
-                reason: format!("must be in (0, 1], got {}", self.gamma),
-            });
-        }
+        girl_mdp::Discount::new(self.gamma)?;
         if !(self.confidence_delta > 0.0 && self.confidence_delta < 1.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "confidence_delta",
-                reason: format!("must be in (0, 1), got {}", self.confidence_delta),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::new(
+                    "confidence_delta",
+                    self.confidence_delta,
+                    "must be in (0, 1)",
+                ),
+            ));
         }
         Ok(())
     }
@@ -515,7 +513,7 @@ mod tests {
                 .unwrap_err();
             assert!(matches!(
                 e,
-                SolveError::InvalidParameter { name: "gamma", .. }
+                SolveError::InvalidParameter(ref p) if p.name == "gamma"
             ));
         }
         let e = IrlProblem::new(&data, &policy, Estimator::Gpomdp, 0.9)
@@ -524,10 +522,7 @@ mod tests {
             .unwrap_err();
         assert!(matches!(
             e,
-            SolveError::InvalidParameter {
-                name: "confidence_delta",
-                ..
-            }
+            SolveError::InvalidParameter(ref p) if p.name == "confidence_delta"
         ));
     }
 
@@ -539,7 +534,7 @@ mod tests {
         let r = IrlProblem::new(&data, &policy, Estimator::Gpomdp, 0.9).solve(Girl::new());
         match r {
             Ok(s) => assert_eq!(s.error_bound, Err(BoundUnavailable::ZeroErrorRadius)),
-            Err(e) => assert!(matches!(e, SolveError::AllFeaturesDropped), "{e}"),
+            Err(e) => assert!(matches!(e, SolveError::AllFeaturesDropped { .. }), "{e}"),
         }
     }
 

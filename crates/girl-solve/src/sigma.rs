@@ -114,25 +114,31 @@ impl SigmaObjective {
             });
         }
         if covariance.n_params() != d {
-            return Err(SolveError::InvalidParameter {
-                name: "covariance",
-                reason: format!(
-                    "the covariance is for d = {} parameters, the Jacobian has {d} rows",
-                    covariance.n_params()
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "covariance",
+                    format!(
+                        "the covariance is for d = {} parameters, the Jacobian has {d} rows",
+                        covariance.n_params()
+                    ),
                 ),
-            });
+            ));
         }
         if kept.is_empty() || kept.iter().any(|&r| r >= q) {
-            return Err(SolveError::InvalidParameter {
-                name: "kept",
-                reason: format!("must be non-empty indices below {q}, got {kept:?}"),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "kept",
+                    format!("must be non-empty indices below {q}, got {kept:?}"),
+                ),
+            ));
         }
         if !(ridge.is_finite() && ridge >= 0.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "ridge",
-                reason: format!("must be finite and >= 0, got {ridge}"),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "ridge",
+                    format!("must be finite and >= 0, got {ridge}"),
+                ),
+            ));
         }
         let k = kept.len();
         let jac = Mat::from_fn(d, k, |p, a| jacobian[(p, kept[a])]);
@@ -723,26 +729,26 @@ impl SigmaGirl {
 
     fn check(&self) -> Result<()> {
         if !(self.ridge.is_finite() && self.ridge > 0.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "ridge",
-                reason: format!("must be finite and > 0, got {}", self.ridge),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "ridge",
+                    format!("must be finite and > 0, got {}", self.ridge),
+                ),
+            ));
         }
         if self.spg.max_iterations == 0 {
-            return Err(SolveError::InvalidParameter {
-                name: "max_iterations",
-                reason: "must be at least 1".into(),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value("max_iterations", "must be at least 1"),
+            ));
         }
         for (name, v) in [
             ("gradient_tolerance", self.spg.gradient_tolerance),
             ("objective_tolerance", self.spg.objective_tolerance),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SolveError::InvalidParameter {
-                    name,
-                    reason: format!("must be finite and >= 0, got {v}"),
-                });
+                return Err(SolveError::InvalidParameter(
+                    girl_mdp::InvalidParameter::new(name, v, "must be finite and >= 0"),
+                ));
             }
         }
         Ok(())

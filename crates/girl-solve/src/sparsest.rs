@@ -62,16 +62,20 @@ impl Default for SparsestOptions {
 impl SparsestOptions {
     pub(crate) fn check(&self) -> Result<()> {
         if self.local_search_starts == 0 {
-            return Err(SolveError::InvalidParameter {
-                name: "local_search_starts",
-                reason: "must be at least 1".into(),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "local_search_starts",
+                    "must be at least 1",
+                ),
+            ));
         }
         if !(self.tie_tol.is_finite() && self.tie_tol >= 0.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "tie_tol",
-                reason: format!("must be finite and >= 0, got {}", self.tie_tol),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "tie_tol",
+                    format!("must be finite and >= 0, got {}", self.tie_tol),
+                ),
+            ));
         }
         Ok(())
     }

@@ -162,7 +162,7 @@ impl LqrBuilder {
     /// Validates everything and builds the [`Lqr`].
     ///
     /// Errors: `n = 0`, `T = 0`, `ε ∉ [0, 1]` or `H ≤ 0` ([`EnvError::InvalidParameter`]);
-    /// `γ ∉ (0, 1]` ([`EnvError::GammaOutOfRange`]); wrong shapes or a fixed `s0` of the wrong
+    /// `γ ∉ (0, 1]` ([`EnvError::InvalidParameter`] from [`girl_mdp::Discount::new`]); wrong shapes or a fixed `s0` of the wrong
     /// length ([`EnvError::DimensionMismatch`]); non-finite entries
     /// ([`EnvError::NonFinite`]); a `Q_i` or `R_i` that is not symmetric (relative tolerance
     /// 1e-12, [`EnvError::NotSymmetric`]; within it the matrix is symmetrized) or not positive
@@ -171,11 +171,11 @@ impl LqrBuilder {
     pub fn build(self) -> Result<Lqr> {
         let n = self.dim;
         if n == 0 {
-            return Err(EnvError::InvalidParameter {
-                name: "dim",
-                value: 0.0,
-                reason: "the state dimension must be positive",
-            });
+            return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                "dim",
+                0,
+                "the state dimension must be positive",
+            )));
         }
         let a = self.a.unwrap_or_else(|| Mat::identity(n, n));
         let b = self.b.unwrap_or_else(|| Mat::identity(n, n));
@@ -211,11 +211,11 @@ impl LqrBuilder {
             None => {
                 let eps = self.epsilon;
                 if !(0.0..=1.0).contains(&eps) {
-                    return Err(EnvError::InvalidParameter {
-                        name: "epsilon",
-                        value: eps,
-                        reason: "must lie in [0, 1]",
-                    });
+                    return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                        "epsilon",
+                        eps,
+                        "must lie in [0, 1]",
+                    )));
                 }
                 paper_objectives(n, m, eps)
             }
@@ -226,15 +226,13 @@ impl LqrBuilder {
             qs.push(check_psd(&format!("Q_{}", i + 1), qi, n)?);
             rs.push(check_psd(&format!("R_{}", i + 1), ri, m)?);
         }
-        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(EnvError::GammaOutOfRange { gamma: self.gamma });
-        }
+        girl_mdp::Discount::new(self.gamma)?;
         if self.horizon == 0 {
-            return Err(EnvError::InvalidParameter {
-                name: "horizon",
-                value: 0.0,
-                reason: "episodes need at least one step",
-            });
+            return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                "horizon",
+                0,
+                "episodes need at least one step",
+            )));
         }
         let initial_state = self
             .initial_state
@@ -250,11 +248,11 @@ impl LqrBuilder {
             }
             InitialState::Uniform { half_width } => {
                 if !(half_width.is_finite() && *half_width > 0.0) {
-                    return Err(EnvError::InvalidParameter {
-                        name: "half_width",
-                        value: *half_width,
-                        reason: "must be positive and finite",
-                    });
+                    return Err(EnvError::InvalidParameter(girl_mdp::InvalidParameter::new(
+                        "half_width",
+                        *half_width,
+                        "must be positive and finite",
+                    )));
                 }
             }
         }

@@ -944,7 +944,7 @@ fn bad_inputs_are_typed_errors() {
     for g in [0.0, -0.1, 1.5, f64::NAN] {
         assert!(matches!(
             Lqr::builder(2).gamma(g).build(),
-            Err(EnvError::GammaOutOfRange { .. })
+            Err(EnvError::InvalidParameter(p)) if p.name == "gamma"
         ));
     }
     // Wrong dimensions.
@@ -1015,27 +1015,21 @@ fn bad_inputs_are_typed_errors() {
     ));
     assert!(matches!(
         Lqr::builder(2).epsilon(1.5).build(),
-        Err(EnvError::InvalidParameter {
-            name: "epsilon",
-            ..
-        })
+        Err(EnvError::InvalidParameter(p)) if p.name == "epsilon"
     ));
     assert!(matches!(
         Lqr::builder(2).horizon(0).build(),
-        Err(EnvError::InvalidParameter {
-            name: "horizon",
-            ..
-        })
+        Err(EnvError::InvalidParameter(p)) if p.name == "horizon"
     ));
     assert!(matches!(
         Lqr::builder(0).build(),
-        Err(EnvError::InvalidParameter { name: "dim", .. })
+        Err(EnvError::InvalidParameter(p)) if p.name == "dim"
     ));
     assert!(matches!(
         Lqr::builder(2)
             .initial_state(InitialState::Uniform { half_width: 0.0 })
             .build(),
-        Err(EnvError::InvalidParameter { .. })
+        Err(EnvError::InvalidParameter(_))
     ));
     assert!(matches!(
         Lqr::builder(2)

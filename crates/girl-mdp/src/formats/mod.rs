@@ -7,12 +7,16 @@ mod npy;
 mod npz;
 pub use npy::{GRADIENTS_ARRAY, GradientArray, read_gradients_npy, read_gradients_npz};
 pub use npz::{
-    NpyArray, NpzDemonstrations, parse_npy, read_demonstrations_npz, read_npz_demonstrations,
+    NpyArray, NpzDemonstrations, parse_npy, read_demonstrations_npz,
+    read_demonstrations_npz_with_limit, read_npz_demonstrations,
+    read_npz_demonstrations_with_limit,
 };
 
-use std::collections::HashSet;
+use std::cell::RefCell;
+use std::collections::{HashSet, VecDeque};
 use std::fmt;
 use std::io::{Read, Write};
+use std::rc::Rc;
 
 use crate::{Dataset, DatasetBuilder, MdpError};
 
@@ -90,6 +94,141 @@ impl FormatError {
     }
 }
 
+/// At most this many characters of an input field or header name are echoed in a message.
+pub const ECHO_LIMIT: usize = 40;
+
+/// `text` as echoed in an error message: whole when short, else its first [`ECHO_LIMIT`]
+/// characters followed by `…` and its length (a 200 MB field must not print 200 MB).
+pub fn echo(text: &str) -> String {
+    match text.char_indices().nth(ECHO_LIMIT) {
+        None => text.to_string(),
+        Some((cut, _)) => format!("{}… ({} bytes)", &text[..cut], text.len()),
+    }
+}
+
+/// The physical-line bookkeeping of a CSV input, fed by [`TrackedReader`] as bytes are read.
+///
+/// The `csv` crate counts only `\n` and reports the line where it *started* reading a record
+/// (before the blank lines and the `\n` of a `\r\n` it skips), so its line numbers are wrong
+/// for CRLF, CR-only and blank-line files. This tracker records every line break (`\n`,
+/// `\r\n` or a lone `\r`) by byte offset and maps a record's start offset to the physical
+/// line of its first byte. It also follows CSV quoting to detect an unterminated quote.
+#[derive(Debug, Default)]
+struct LineTracker {
+    /// `(start, end)` byte offsets of line breaks not yet passed by a query.
+    breaks: VecDeque<(u64, u64)>,
+    /// Line breaks already passed (dropped from `breaks`).
+    passed: u64,
+    /// Bytes seen so far.
+    offset: u64,
+    /// A `\r` at `offset - 1` whose break may still extend to `\r\n`.
+    pending_cr: bool,
+    quote: QuoteState,
+    /// The physical line where the currently open quote was opened.
+    quote_line: u64,
+    eof: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+enum QuoteState {
+    /// Outside quotes; whether the next byte starts a field.
+    #[default]
+    FieldStart,
+    Unquoted,
+    Quoted,
+    /// A `"` inside a quoted field: either the closing quote or the first of `""`.
+    QuoteInQuoted,
+}
+
+impl LineTracker {
+    fn feed(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            let at = self.offset;
+            if self.pending_cr {
+                self.pending_cr = false;
+                if b == b'\n' {
+                    // Extend the `\r` break to `\r\n`.
+                    if let Some(last) = self.breaks.back_mut() {
+                        last.1 = at + 1;
+                    }
+                    self.offset += 1;
+                    continue;
+                }
+            }
+            let newline = b == b'\n' || b == b'\r';
+            if newline {
+                self.breaks.push_back((at, at + 1));
+                self.pending_cr = b == b'\r';
+            }
+            self.quote = match (self.quote, b) {
+                (QuoteState::FieldStart, b'"') => {
+                    self.quote_line = self.passed + self.breaks.len() as u64 + 1;
+                    QuoteState::Quoted
+                }
+                (QuoteState::Quoted, b'"') => QuoteState::QuoteInQuoted,
+                (QuoteState::Quoted, _) => QuoteState::Quoted,
+                (QuoteState::QuoteInQuoted, b'"') => QuoteState::Quoted,
+                (_, b',') => QuoteState::FieldStart,
+                (_, _) if newline => QuoteState::FieldStart,
+                _ => QuoteState::Unquoted,
+            };
+            self.offset += 1;
+        }
+    }
+
+    /// The 1-based physical line of the first byte at or after `byte` that is not a line
+    /// break (where a record that the `csv` crate positions at `byte` really starts). Queries
+    /// must come with non-decreasing offsets.
+    fn line_at(&mut self, byte: u64) -> u64 {
+        // A break that starts before `byte` but ends after it is a `\r\n` whose `\r` ended the
+        // previous record: the record starts after its end.
+        let mut cursor = byte;
+        while let Some(&(start, end)) = self.breaks.front() {
+            if start < byte {
+                self.breaks.pop_front();
+                self.passed += 1;
+                cursor = cursor.max(end);
+            } else {
+                break;
+            }
+        }
+        // Blank lines the parser skipped at the record's start.
+        let mut skipped = 0;
+        for &(start, end) in &self.breaks {
+            if start == cursor {
+                skipped += 1;
+                cursor = end;
+            } else {
+                break;
+            }
+        }
+        self.passed + skipped + 1
+    }
+
+    /// The line of a quote left open at the end of the input, if any.
+    fn unterminated_quote(&self) -> Option<u64> {
+        (self.eof && self.quote == QuoteState::Quoted).then_some(self.quote_line)
+    }
+}
+
+/// A reader that feeds every byte it passes on to a [`LineTracker`].
+struct TrackedReader<R> {
+    inner: R,
+    tracker: Rc<RefCell<LineTracker>>,
+}
+
+impl<R: Read> Read for TrackedReader<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        let mut t = self.tracker.borrow_mut();
+        if n == 0 && !buf.is_empty() {
+            t.eof = true;
+        }
+        t.feed(&buf[..n]);
+        Ok(n)
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Column {
     Episode,
@@ -129,16 +268,18 @@ struct Layout {
     features: Vec<usize>,
 }
 
-fn layout(source: &str, header: &csv::StringRecord) -> Result<Layout, FormatError> {
+fn layout(source: &str, line: u64, header: &csv::StringRecord) -> Result<Layout, FormatError> {
     let at = |col: usize, name: &str| Location {
         source: source.to_string(),
-        line: Some(1),
+        line: Some(line),
         column: Some((col + 1, name.to_string())),
     };
     let mut found: Vec<(Column, usize)> = Vec::new();
     let mut names = Vec::new();
     for (i, raw) in header.iter().enumerate() {
         let name = raw.trim();
+        let shown = echo(name);
+        let name = shown.as_str();
         names.push(name.to_string());
         let col = parse_column(name).ok_or_else(|| {
             FormatError::new(
@@ -162,7 +303,7 @@ fn layout(source: &str, header: &csv::StringRecord) -> Result<Layout, FormatErro
         FormatError::new(
             Location {
                 source: source.to_string(),
-                line: Some(1),
+                line: Some(line),
                 column: None,
             },
             FormatErrorKind::MissingColumn,
@@ -203,19 +344,41 @@ fn layout(source: &str, header: &csv::StringRecord) -> Result<Layout, FormatErro
 /// a header `episode,step,s0..s{n-1},a0..a{m-1},phi0..phi{q-1}[,terminal]` (any column order),
 /// then one row per step, rows grouped by episode, steps consecutive from 0. `terminal` (0/1)
 /// may be 1 only on an episode's last row. `source` names the input in error messages.
+///
+/// Line numbers in errors are physical lines of the input (line breaks `\n`, `\r\n` or `\r`,
+/// blank lines counted); echoed input is cut to [`ECHO_LIMIT`] characters.
 pub fn read_demonstrations_csv<R: Read>(reader: R, source: &str) -> Result<Dataset, FormatError> {
+    let tracker = Rc::new(RefCell::new(LineTracker::default()));
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
         .trim(csv::Trim::All)
-        .from_reader(reader);
+        .from_reader(TrackedReader {
+            inner: reader,
+            tracker: Rc::clone(&tracker),
+        });
     let loc = |line: Option<u64>| Location {
         source: source.to_string(),
         line,
         column: None,
     };
+    let physical = |byte: u64| tracker.borrow_mut().line_at(byte);
+    // Any failure while a quote is still open at the end of the input is that quote's fault:
+    // the field swallowed the rest of the file.
+    let unterminated = || {
+        tracker.borrow().unterminated_quote().map(|line| {
+            FormatError::new(
+                loc(Some(line)),
+                FormatErrorKind::Syntax,
+                "a quoted field is not terminated (a '\"' is opened on this line and never closed)",
+            )
+        })
+    };
     let map_csv = |e: csv::Error| {
-        let line = e.position().map(|p| p.line());
+        if let Some(u) = unterminated() {
+            return u;
+        }
+        let line = e.position().map(|p| physical(p.byte()));
         match e.kind() {
             csv::ErrorKind::UnequalLengths {
                 expected_len, len, ..
@@ -227,156 +390,160 @@ pub fn read_demonstrations_csv<R: Read>(reader: R, source: &str) -> Result<Datas
             _ => FormatError::new(loc(line), FormatErrorKind::Syntax, e.to_string()),
         }
     };
-    let header = rdr.headers().map_err(map_csv)?.clone();
-    if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
-        return Err(FormatError::new(
-            loc(None),
-            FormatErrorKind::Empty,
-            "the file is empty (no header)",
-        ));
-    }
-    let lay = layout(source, &header)?;
-    let (n, m, q) = (lay.states.len(), lay.actions.len(), lay.features.len());
-    let mut builder = DatasetBuilder::new(n, m, q);
-    let (mut state, mut action, mut features) = (vec![0.0; n], vec![0.0; m], vec![0.0; q]);
-    let mut seen: HashSet<i64> = HashSet::new();
-    let mut current: Option<(i64, u64)> = None; // (episode id, next expected step)
-    let mut terminal_pending: Option<u64> = None; // line of a terminal=1 row
-    let mut record = csv::StringRecord::new();
-    loop {
-        match rdr.read_record(&mut record) {
-            Ok(true) => {}
-            Ok(false) => break,
-            Err(e) => return Err(map_csv(e)),
+    let parsed = (|| -> Result<Dataset, FormatError> {
+        let header = rdr.headers().map_err(map_csv)?.clone();
+        let header_line = header.position().map_or(1, |p| physical(p.byte()));
+        if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
+            return Err(FormatError::new(
+                loc(None),
+                FormatErrorKind::Empty,
+                "the file is empty (no header)",
+            ));
         }
-        let line = record.position().map_or(0, |p| p.line());
-        let field_loc = |i: usize| Location {
-            source: source.to_string(),
-            line: Some(line),
-            column: Some((i + 1, lay.names[i].clone())),
-        };
-        let integer = |i: usize| -> Result<i64, FormatError> {
-            record[i].parse::<i64>().map_err(|_| {
-                FormatError::new(
-                    field_loc(i),
-                    FormatErrorKind::NotANumber,
-                    format!("'{}' is not an integer", &record[i]),
-                )
-            })
-        };
-        let number = |i: usize| -> Result<f64, FormatError> {
-            let v = record[i].parse::<f64>().map_err(|_| {
-                FormatError::new(
-                    field_loc(i),
-                    FormatErrorKind::NotANumber,
-                    format!("'{}' is not a number", &record[i]),
-                )
-            })?;
-            if !v.is_finite() {
-                return Err(FormatError::new(
-                    field_loc(i),
-                    FormatErrorKind::NonFinite,
-                    format!("'{}' is not finite", &record[i]),
-                ));
+        let lay = layout(source, header_line, &header).map_err(|e| unterminated().unwrap_or(e))?;
+        let (n, m, q) = (lay.states.len(), lay.actions.len(), lay.features.len());
+        let mut builder = DatasetBuilder::new(n, m, q);
+        let (mut state, mut action, mut features) = (vec![0.0; n], vec![0.0; m], vec![0.0; q]);
+        let mut seen: HashSet<i64> = HashSet::new();
+        let mut current: Option<(i64, u64)> = None; // (episode id, next expected step)
+        let mut terminal_pending: Option<u64> = None; // line of a terminal=1 row
+        let mut record = csv::StringRecord::new();
+        loop {
+            match rdr.read_record(&mut record) {
+                Ok(true) => {}
+                Ok(false) => break,
+                Err(e) => return Err(map_csv(e)),
             }
-            Ok(v)
-        };
-        let episode = integer(lay.episode)?;
-        let step = integer(lay.step)?;
-        let terminal = match lay.terminal {
-            None => false,
-            Some(i) => match &record[i] {
-                "0" | "" => false,
-                "1" => true,
-                other => {
+            let line = record.position().map_or(0, |p| physical(p.byte()));
+            let field_loc = |i: usize| Location {
+                source: source.to_string(),
+                line: Some(line),
+                column: Some((i + 1, lay.names[i].clone())),
+            };
+            let integer = |i: usize| -> Result<i64, FormatError> {
+                record[i].parse::<i64>().map_err(|_| {
+                    FormatError::new(
+                        field_loc(i),
+                        FormatErrorKind::NotANumber,
+                        format!("'{}' is not an integer", echo(&record[i])),
+                    )
+                })
+            };
+            let number = |i: usize| -> Result<f64, FormatError> {
+                let v = record[i].parse::<f64>().map_err(|_| {
+                    FormatError::new(
+                        field_loc(i),
+                        FormatErrorKind::NotANumber,
+                        format!("'{}' is not a number", echo(&record[i])),
+                    )
+                })?;
+                if !v.is_finite() {
                     return Err(FormatError::new(
                         field_loc(i),
-                        FormatErrorKind::Terminal,
-                        format!("terminal must be 0 or 1, found '{other}'"),
+                        FormatErrorKind::NonFinite,
+                        format!("'{}' is not finite", echo(&record[i])),
                     ));
                 }
-            },
-        };
-        let order_err = |msg: String| {
-            FormatError::new(
-                Location {
-                    source: source.to_string(),
-                    line: Some(line),
-                    column: Some((lay.step + 1, lay.names[lay.step].clone())),
+                Ok(v)
+            };
+            let episode = integer(lay.episode)?;
+            let step = integer(lay.step)?;
+            let terminal = match lay.terminal {
+                None => false,
+                Some(i) => match &record[i] {
+                    "0" | "" => false,
+                    "1" => true,
+                    other => {
+                        return Err(FormatError::new(
+                            field_loc(i),
+                            FormatErrorKind::Terminal,
+                            format!("terminal must be 0 or 1, found '{}'", echo(other)),
+                        ));
+                    }
                 },
-                FormatErrorKind::Order,
-                msg,
-            )
-        };
-        match current {
-            Some((id, next)) if id == episode => {
-                if let Some(tline) = terminal_pending {
-                    return Err(FormatError::new(
-                        field_loc(lay.terminal.unwrap_or(lay.step)),
-                        FormatErrorKind::Terminal,
-                        format!(
-                            "episode {episode} continues after the terminal step on line {tline}"
-                        ),
-                    ));
+            };
+            let order_err = |msg: String| {
+                FormatError::new(
+                    Location {
+                        source: source.to_string(),
+                        line: Some(line),
+                        column: Some((lay.step + 1, lay.names[lay.step].clone())),
+                    },
+                    FormatErrorKind::Order,
+                    msg,
+                )
+            };
+            match current {
+                Some((id, next)) if id == episode => {
+                    if let Some(tline) = terminal_pending {
+                        return Err(FormatError::new(
+                            field_loc(lay.terminal.unwrap_or(lay.step)),
+                            FormatErrorKind::Terminal,
+                            format!(
+                                "episode {episode} continues after the terminal step on line {tline}"
+                            ),
+                        ));
+                    }
+                    if step as u64 != next || step < 0 {
+                        return Err(order_err(format!(
+                            "episode {episode}: expected step {next}, found {step}"
+                        )));
+                    }
+                    current = Some((id, next + 1));
                 }
-                if step as u64 != next || step < 0 {
-                    return Err(order_err(format!(
-                        "episode {episode}: expected step {next}, found {step}"
-                    )));
+                _ => {
+                    if current.is_some() {
+                        builder
+                            .end_episode(terminal_pending.is_some())
+                            .map_err(|e| dataset_err(source, line, e))?;
+                    }
+                    if !seen.insert(episode) {
+                        return Err(FormatError::new(
+                            field_loc(lay.episode),
+                            FormatErrorKind::Order,
+                            format!(
+                                "rows of episode {episode} are not contiguous (it appeared before)"
+                            ),
+                        ));
+                    }
+                    if step != 0 {
+                        return Err(order_err(format!(
+                            "episode {episode} starts at step {step}, expected 0"
+                        )));
+                    }
+                    current = Some((episode, 1));
+                    terminal_pending = None;
                 }
-                current = Some((id, next + 1));
             }
-            _ => {
-                if current.is_some() {
-                    builder
-                        .end_episode(terminal_pending.is_some())
-                        .map_err(|e| dataset_err(source, line, e))?;
-                }
-                if !seen.insert(episode) {
-                    return Err(FormatError::new(
-                        field_loc(lay.episode),
-                        FormatErrorKind::Order,
-                        format!(
-                            "rows of episode {episode} are not contiguous (it appeared before)"
-                        ),
-                    ));
-                }
-                if step != 0 {
-                    return Err(order_err(format!(
-                        "episode {episode} starts at step {step}, expected 0"
-                    )));
-                }
-                current = Some((episode, 1));
-                terminal_pending = None;
+            if terminal {
+                terminal_pending = Some(line);
             }
+            for (dst, cols) in [
+                (&mut state, &lay.states),
+                (&mut action, &lay.actions),
+                (&mut features, &lay.features),
+            ] {
+                for (k, &i) in cols.iter().enumerate() {
+                    dst[k] = number(i)?;
+                }
+            }
+            builder
+                .push_step(&state, &action, &features)
+                .map_err(|e| dataset_err(source, line, e))?;
         }
-        if terminal {
-            terminal_pending = Some(line);
-        }
-        for (dst, cols) in [
-            (&mut state, &lay.states),
-            (&mut action, &lay.actions),
-            (&mut features, &lay.features),
-        ] {
-            for (k, &i) in cols.iter().enumerate() {
-                dst[k] = number(i)?;
-            }
+        if current.is_none() {
+            return Err(FormatError::new(
+                loc(None),
+                FormatErrorKind::Empty,
+                "the file has a header but no data rows",
+            ));
         }
         builder
-            .push_step(&state, &action, &features)
-            .map_err(|e| dataset_err(source, line, e))?;
-    }
-    if current.is_none() {
-        return Err(FormatError::new(
-            loc(None),
-            FormatErrorKind::Empty,
-            "the file has a header but no data rows",
-        ));
-    }
-    builder
-        .end_episode(terminal_pending.is_some())
-        .map_err(|e| dataset_err(source, 0, e))?;
-    builder.build().map_err(|e| dataset_err(source, 0, e))
+            .end_episode(terminal_pending.is_some())
+            .map_err(|e| dataset_err(source, 0, e))?;
+        builder.build().map_err(|e| dataset_err(source, 0, e))
+    })();
+    parsed.map_err(|e| unterminated().unwrap_or(e))
 }
 
 fn dataset_err(source: &str, line: u64, e: MdpError) -> FormatError {
@@ -512,6 +679,73 @@ mod tests {
         assert_eq!(e.kind, FormatErrorKind::Order);
         let e = err("episode,step,s0,a0,phi0\n0.5,0,1,2,3\n");
         assert_eq!(e.kind, FormatErrorKind::NotANumber);
+    }
+
+    #[test]
+    fn line_numbers_are_physical_for_crlf_cr_and_blank_lines() {
+        // The bad field is on physical line 4 in each variant.
+        for (name, text) in [
+            (
+                "LF",
+                "episode,step,s0,a0,phi0\n0,0,1,2,3\n0,1,1,2,3\n0,2,1,x,3\n",
+            ),
+            (
+                "CRLF",
+                "episode,step,s0,a0,phi0\r\n0,0,1,2,3\r\n0,1,1,2,3\r\n0,2,1,x,3\r\n",
+            ),
+            (
+                "CR",
+                "episode,step,s0,a0,phi0\r0,0,1,2,3\r0,1,1,2,3\r0,2,1,x,3\r",
+            ),
+            ("blank", "episode,step,s0,a0,phi0\n0,0,1,2,3\n\n0,1,1,x,3\n"),
+            (
+                "blank CRLF",
+                "episode,step,s0,a0,phi0\r\n\r\n0,0,1,2,3\r\n0,1,1,x,3\r\n",
+            ),
+        ] {
+            let e = err(text);
+            assert_eq!(e.kind, FormatErrorKind::NotANumber, "{name}: {e}");
+            assert_eq!(e.location.line, Some(4), "{name}: {e}");
+        }
+        // A ragged row after blank lines, in a CRLF file.
+        let e = err("episode,step,s0,a0,phi0\r\n0,0,1,2,3\r\n\r\n\r\n0,1,1,2\r\n");
+        assert_eq!(e.kind, FormatErrorKind::RaggedRow);
+        assert_eq!(e.location.line, Some(5), "{e}");
+        // The header itself, after a blank line.
+        let e = err("\nepisode,step,s0,b0,phi0\n0,0,1,2,3\n");
+        assert_eq!(e.kind, FormatErrorKind::UnknownColumn);
+        assert_eq!(e.location.line, Some(2), "{e}");
+    }
+
+    #[test]
+    fn echoed_input_is_truncated() {
+        let long = "7".repeat(10_000) + "x";
+        let e = err(&format!("episode,step,s0,a0,phi0\n0,0,1,{long},3\n"));
+        assert_eq!(e.kind, FormatErrorKind::NotANumber);
+        assert!(e.to_string().len() < 200, "{e}");
+        assert!(e.message.contains("(10001 bytes)"), "{e}");
+        let e = err(&format!("episode,step,s0,a0,phi0,{long}\n"));
+        assert_eq!(e.kind, FormatErrorKind::UnknownColumn);
+        assert!(e.to_string().len() < 300, "{e}");
+        assert_eq!(echo("short"), "short");
+        // Cut on a character boundary.
+        assert!(echo(&"é".repeat(100)).starts_with(&"é".repeat(ECHO_LIMIT)));
+    }
+
+    #[test]
+    fn an_unterminated_quote_is_named_with_its_line() {
+        let e = err("episode,step,s0,a0,phi0\n0,0,1,2,3\n0,1,\"1,2,3\n0,2,1,2,3\n");
+        assert_eq!(e.kind, FormatErrorKind::Syntax, "{e}");
+        assert_eq!(e.location.line, Some(3), "{e}");
+        assert!(e.message.contains("not terminated"), "{e}");
+        let e = err("episode,step,\"s0,a0,phi0\n0,0,1,2,3\n");
+        assert!(e.message.contains("not terminated"), "{e}");
+        assert_eq!(e.location.line, Some(1), "{e}");
+        // Properly quoted fields (with an escaped quote) are not mistaken for one.
+        let d = read("episode,step,s0,a0,phi0\n0,0,\"1\",2,3\n").unwrap();
+        assert_eq!(d.states(), &[1.0]);
+        let e = err("episode,step,s0,a0,phi0\n0,0,\"1\"\"\",2,3\n");
+        assert_eq!(e.kind, FormatErrorKind::NotANumber, "{e}");
     }
 
     proptest! {

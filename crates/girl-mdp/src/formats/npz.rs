@@ -2,7 +2,7 @@
 
 use std::io::{Read, Seek};
 
-use crate::{Dataset, MdpError};
+use crate::{Dataset, MdpError, SizeLimit};
 
 use super::{FormatError, FormatErrorKind, Location};
 
@@ -46,9 +46,48 @@ fn header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     Some(rest[..end].trim())
 }
 
+/// The header of a `.npy` array: what it declares, before any data is read.
+#[derive(Debug, Clone, PartialEq)]
+struct NpyHeader {
+    shape: Vec<usize>,
+    /// `shape`'s product (overflow-checked).
+    count: usize,
+    kind: char,
+    /// Bytes per value.
+    size: usize,
+    big: bool,
+    fortran: bool,
+    /// Offset of the first data byte.
+    header_end: usize,
+}
+
+/// The longest `.npy` header read (NumPy writes 64-byte-aligned headers of about 128 bytes;
+/// version 1 caps them at 65535).
+const MAX_HEADER_BYTES: usize = 1 << 20;
+
+/// The total length of the magic, version and header of a `.npy` whose first 12 bytes (or
+/// fewer, for a truncated file) are `prefix`.
+fn npy_preamble_len(prefix: &[u8]) -> Option<usize> {
+    if prefix.len() < 10 || &prefix[..6] != b"\x93NUMPY" {
+        return None;
+    }
+    match prefix[6] {
+        1 => Some(10 + u16::from_le_bytes([prefix[8], prefix[9]]) as usize),
+        2 | 3 if prefix.len() >= 12 => {
+            Some(12 + u32::from_le_bytes([prefix[8], prefix[9], prefix[10], prefix[11]]) as usize)
+        }
+        _ => None,
+    }
+}
+
 /// Parses one `.npy` file (format versions 1-3; dtypes bool, signed/unsigned integers of 1-8
 /// bytes, float32, float64, either byte order; C or Fortran order).
 pub fn parse_npy(bytes: &[u8], source: &str, array: &str) -> Result<NpyArray, FormatError> {
+    let header = parse_npy_header(bytes, source, array)?;
+    decode_npy(&header, &bytes[header.header_end..], source, array)
+}
+
+fn parse_npy_header(bytes: &[u8], source: &str, array: &str) -> Result<NpyHeader, FormatError> {
     let bad = |msg: &str| npy_err(source, array, FormatErrorKind::Syntax, msg);
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err(bad("not a .npy array (bad magic)"));
@@ -118,10 +157,37 @@ pub fn parse_npy(bytes: &[u8], source: &str, array: &str) -> Result<NpyArray, Fo
             "unsupported dtype '{descr}' (use float64, float32, integers or bool)"
         )));
     }
-    let body = &bytes[header_end..];
-    let needed = count
+    count
         .checked_mul(size)
         .ok_or_else(|| bad("shape overflows"))?;
+    Ok(NpyHeader {
+        shape,
+        count,
+        kind,
+        size,
+        big,
+        fortran,
+        header_end,
+    })
+}
+
+fn decode_npy(
+    header: &NpyHeader,
+    body: &[u8],
+    source: &str,
+    array: &str,
+) -> Result<NpyArray, FormatError> {
+    let bad = |msg: &str| npy_err(source, array, FormatErrorKind::Syntax, msg);
+    let NpyHeader {
+        count,
+        kind,
+        size,
+        big,
+        fortran,
+        ..
+    } = *header;
+    let shape = header.shape.clone();
+    let needed = count * size;
     if body.len() < needed {
         return Err(bad(&format!(
             "data is truncated: {} bytes for {count} values of {size} bytes",
@@ -183,6 +249,9 @@ fn fortran_to_c(data: &[f64], shape: &[usize]) -> Vec<f64> {
 /// `episode_starts` (N offsets of each episode's first row, starting at 0) or `indices` (the
 /// N−1 split points, as `numpy.split` uses them); optional `terminal` (N booleans). The
 /// dataset only: [`read_npz_demonstrations`] also returns the discount the archive may hold.
+///
+/// The memory the arrays need is checked against the default [`SizeLimit`] before any is
+/// inflated ([`read_demonstrations_npz_with_limit`] takes another).
 pub fn read_demonstrations_npz<R: Read + Seek>(
     reader: R,
     source: &str,
@@ -207,6 +276,30 @@ pub fn read_npz_demonstrations<R: Read + Seek>(
     reader: R,
     source: &str,
 ) -> Result<NpzDemonstrations, FormatError> {
+    read_npz_demonstrations_with_limit(reader, source, SizeLimit::default())
+}
+
+/// [`read_demonstrations_npz`] with an explicit memory limit.
+pub fn read_demonstrations_npz_with_limit<R: Read + Seek>(
+    reader: R,
+    source: &str,
+    limit: SizeLimit,
+) -> Result<Dataset, FormatError> {
+    read_npz_demonstrations_with_limit(reader, source, limit).map(|d| d.dataset)
+}
+
+/// [`read_npz_demonstrations`] with an explicit memory limit.
+///
+/// Two passes over the archive: first only the header of every array is read, and the declared
+/// shapes are checked against each other (`obs`, `acts` and `phi` must have the same number of
+/// rows; the episode arrays at most one entry per row) and their total decoded size against
+/// `limit`; then each array is inflated, never past the size its header declares. A 1 MB
+/// archive declaring 1 GiB of zeros is so rejected after reading a few hundred bytes.
+pub fn read_npz_demonstrations_with_limit<R: Read + Seek>(
+    reader: R,
+    source: &str,
+    limit: SizeLimit,
+) -> Result<NpzDemonstrations, FormatError> {
     let whole = |kind, msg: String| FormatError {
         location: Location {
             source: source.to_string(),
@@ -222,11 +315,24 @@ pub fn read_npz_demonstrations<R: Read + Seek>(
             format!("not a valid .npz (zip) archive: {e}"),
         )
     })?;
-    let mut load = |name: &str| -> Result<Option<NpyArray>, FormatError> {
-        let file_name = format!("{name}.npy");
-        let mut entry = match archive.by_name(&file_name) {
+    const NAMES: [&str; 7] = [
+        "obs",
+        "acts",
+        "phi",
+        "episode_starts",
+        "indices",
+        "terminal",
+        "gamma",
+    ];
+    // Pass 1: headers only.
+    let mut headers: Vec<Option<NpyHeader>> = Vec::with_capacity(NAMES.len());
+    for name in NAMES {
+        let mut entry = match archive.by_name(&format!("{name}.npy")) {
             Ok(e) => e,
-            Err(zip::result::ZipError::FileNotFound) => return Ok(None),
+            Err(zip::result::ZipError::FileNotFound) => {
+                headers.push(None);
+                continue;
+            }
             Err(e) => {
                 return Err(npy_err(
                     source,
@@ -236,26 +342,102 @@ pub fn read_npz_demonstrations<R: Read + Seek>(
                 ));
             }
         };
-        let mut bytes = Vec::new();
-        entry
-            .read_to_end(&mut bytes)
-            .map_err(|e| npy_err(source, name, FormatErrorKind::Syntax, e.to_string()))?;
-        parse_npy(&bytes, source, name).map(Some)
-    };
+        let io = |e: std::io::Error| npy_err(source, name, FormatErrorKind::Syntax, e.to_string());
+        let mut prefix = Vec::with_capacity(12);
+        (&mut entry).take(12).read_to_end(&mut prefix).map_err(io)?;
+        let total = npy_preamble_len(&prefix)
+            .unwrap_or(prefix.len())
+            .min(MAX_HEADER_BYTES);
+        let mut head = prefix;
+        (&mut entry)
+            .take((total - head.len().min(total)) as u64)
+            .read_to_end(&mut head)
+            .map_err(io)?;
+        headers.push(Some(parse_npy_header(&head, source, name)?));
+    }
     let missing = |name: &str| {
         whole(
             FormatErrorKind::MissingColumn,
             format!("missing array '{name}'"),
         )
     };
-    let obs = load("obs")?.ok_or_else(|| missing("obs"))?;
-    let acts = load("acts")?.ok_or_else(|| missing("acts"))?;
-    let phi = load("phi")?.ok_or_else(|| missing("phi"))?;
-    let starts = load("episode_starts")?;
-    let indices = load("indices")?;
-    let terminal = load("terminal")?;
-    let gamma = load("gamma")?
-        .map(|g| match g.data.as_slice() {
+    for (name, h) in NAMES.iter().zip(&headers).take(3) {
+        if h.is_none() {
+            return Err(missing(name));
+        }
+    }
+    // Declared shapes against each other, before anything is inflated.
+    let rows = |i: usize| headers[i].as_ref().and_then(|h| h.shape.first().copied());
+    let t_declared = rows(0).unwrap_or(1);
+    for i in [1, 2] {
+        if let Some(t) = rows(i)
+            && t != t_declared
+        {
+            return Err(npy_err(
+                source,
+                NAMES[i],
+                FormatErrorKind::Dataset,
+                format!("declares {t} rows but 'obs' declares {t_declared}"),
+            ));
+        }
+    }
+    for i in 3..6 {
+        if let Some(h) = &headers[i]
+            && h.count > t_declared.saturating_add(1)
+        {
+            return Err(npy_err(
+                source,
+                NAMES[i],
+                FormatErrorKind::Dataset,
+                format!(
+                    "declares {} entries for a dataset of {t_declared} rows",
+                    h.count
+                ),
+            ));
+        }
+    }
+    // Decoded f64 values plus the raw bytes of the largest array, which is in memory at the
+    // same time as its decoded copy.
+    let values: usize = headers
+        .iter()
+        .flatten()
+        .fold(0usize, |a, h| a.saturating_add(h.count));
+    let raw = headers
+        .iter()
+        .flatten()
+        .map(|h| h.count.saturating_mul(h.size))
+        .max()
+        .unwrap_or(0);
+    let bytes = values.saturating_mul(8).saturating_add(raw);
+    limit
+        .check(|| "the arrays of this .npz".to_string(), &[bytes], 1)
+        .map_err(|e| whole(FormatErrorKind::Dataset, e.to_string()))?;
+    // Pass 2: inflate each array, at most as many bytes as its header declares.
+    let mut arrays: Vec<Option<NpyArray>> = Vec::with_capacity(NAMES.len());
+    for (name, h) in NAMES.iter().zip(&headers) {
+        let Some(h) = h else {
+            arrays.push(None);
+            continue;
+        };
+        let io = |e: std::io::Error| npy_err(source, name, FormatErrorKind::Syntax, e.to_string());
+        let mut entry = archive
+            .by_name(&format!("{name}.npy"))
+            .map_err(|e| npy_err(source, name, FormatErrorKind::Syntax, e.to_string()))?;
+        let body_len = h.count * h.size;
+        let mut bytes = Vec::with_capacity(h.header_end + body_len);
+        (&mut entry)
+            .take((h.header_end + body_len) as u64)
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+        let body = bytes.get(h.header_end..).unwrap_or(&[]);
+        arrays.push(Some(decode_npy(h, body, source, name)?));
+    }
+    let mut arrays = arrays.into_iter();
+    let mut next = || arrays.next().flatten();
+    let (obs, acts, phi) = (next().unwrap(), next().unwrap(), next().unwrap());
+    let (starts, indices, terminal) = (next(), next(), next());
+    let gamma = next()
+        .map(|g: NpyArray| match g.data.as_slice() {
             [v] if g.shape.len() <= 1 && *v > 0.0 && *v <= 1.0 => Ok(*v),
             _ => Err(npy_err(
                 source,

@@ -136,32 +136,37 @@ impl LargeMarginClassifier {
 
     fn check(&self, n: usize, labels: &[usize], n_actions: usize) -> Result<()> {
         if !(self.lambda.is_finite() && self.lambda > 0.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "lambda",
-                reason: format!("must be finite and > 0, got {}", self.lambda),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "lambda",
+                    format!("must be finite and > 0, got {}", self.lambda),
+                ),
+            ));
         }
         check_nonneg("margin", self.margin)?;
         if self.iterations == 0 {
-            return Err(SolveError::InvalidParameter {
-                name: "iterations",
-                reason: "must be at least 1".into(),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value("iterations", "must be at least 1"),
+            ));
         }
         if n == 0 || labels.len() != n || n_actions == 0 {
-            return Err(SolveError::InvalidParameter {
-                name: "labels",
-                reason: format!(
-                    "{} labels for {n} samples and {n_actions} actions",
-                    labels.len()
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "labels",
+                    format!(
+                        "{} labels for {n} samples and {n_actions} actions",
+                        labels.len()
+                    ),
                 ),
-            });
+            ));
         }
         if let Some(i) = labels.iter().position(|&a| a >= n_actions) {
-            return Err(SolveError::InvalidParameter {
-                name: "labels",
-                reason: format!("sample {i} has action {} of {n_actions}", labels[i]),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "labels",
+                    format!("sample {i} has action {} of {n_actions}", labels[i]),
+                ),
+            ));
         }
         Ok(())
     }
@@ -177,10 +182,12 @@ impl LargeMarginClassifier {
     ) -> Result<ClassifierFit> {
         let n = labels.len();
         if k == 0 || state_features.len() != n * k {
-            return Err(SolveError::InvalidParameter {
-                name: "state_features",
-                reason: format!("expected {n} x {k} values, found {}", state_features.len()),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "state_features",
+                    format!("expected {n} x {k} values, found {}", state_features.len()),
+                ),
+            ));
         }
         self.check(n, labels, n_actions)?;
         self.run(
@@ -203,13 +210,15 @@ impl LargeMarginClassifier {
     ) -> Result<ClassifierFit> {
         let n = labels.len();
         if p == 0 || features.len() != n * n_actions * p {
-            return Err(SolveError::InvalidParameter {
-                name: "features",
-                reason: format!(
-                    "expected {n} x {n_actions} x {p} values, found {}",
-                    features.len()
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "features",
+                    format!(
+                        "expected {n} x {n_actions} x {p} values, found {}",
+                        features.len()
+                    ),
                 ),
-            });
+            ));
         }
         if features.iter().any(|v| !v.is_finite()) {
             return Err(SolveError::NonFinite {

@@ -65,21 +65,22 @@ pub(crate) fn check_samples<B: StateBasis + ?Sized>(
     n_actions: usize,
 ) -> Result<()> {
     if n_actions == 0 {
-        return Err(SolveError::InvalidParameter {
-            name: "n_actions",
-            reason: "must be at least 1".into(),
-        });
+        return Err(SolveError::InvalidParameter(
+            girl_mdp::InvalidParameter::without_value("n_actions", "must be at least 1"),
+        ));
     }
     samples.check_actions(n_actions)?;
     if basis.state_dim() != samples.state_dim() {
-        return Err(SolveError::InvalidParameter {
-            name: "basis",
-            reason: format!(
-                "the basis expects {}-D states, the samples have {}",
-                basis.state_dim(),
-                samples.state_dim()
+        return Err(SolveError::InvalidParameter(
+            girl_mdp::InvalidParameter::without_value(
+                "basis",
+                format!(
+                    "the basis expects {}-D states, the samples have {}",
+                    basis.state_dim(),
+                    samples.state_dim()
+                ),
             ),
-        });
+        ));
     }
     Ok(())
 }
@@ -113,20 +114,14 @@ pub(crate) fn ridge_solve(
 
 pub(crate) fn check_nonneg(name: &'static str, v: f64) -> Result<()> {
     if !(v.is_finite() && v >= 0.0) {
-        return Err(SolveError::InvalidParameter {
-            name,
-            reason: format!("must be finite and >= 0, got {v}"),
-        });
+        return Err(SolveError::InvalidParameter(
+            girl_mdp::InvalidParameter::new(name, v, "must be finite and >= 0"),
+        ));
     }
     Ok(())
 }
 
 pub(crate) fn check_gamma(gamma: f64) -> Result<()> {
-    if !(gamma > 0.0 && gamma < 1.0) {
-        return Err(SolveError::InvalidParameter {
-            name: "gamma",
-            reason: format!("must be in (0, 1), got {gamma}"),
-        });
-    }
+    girl_mdp::Discount::new(gamma)?.below_one("an infinite-horizon baseline")?;
     Ok(())
 }

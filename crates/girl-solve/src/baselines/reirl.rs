@@ -54,12 +54,7 @@ pub struct ReirlFit {
 /// Per-episode discounted feature counts `f(τ_i) = Σ_t γᵗ φ(s_t, a_t)`, `N × q` row-major (the
 /// dataset's reward features).
 pub fn discounted_feature_counts(data: &Dataset, gamma: f64) -> Result<Vec<f64>> {
-    if !(gamma > 0.0 && gamma <= 1.0) {
-        return Err(SolveError::InvalidParameter {
-            name: "gamma",
-            reason: format!("must be in (0, 1], got {gamma}"),
-        });
-    }
+    girl_mdp::Discount::new(gamma)?;
     let q = data.feature_dim();
     let mut out = vec![0.0; data.n_episodes() * q];
     for (i, ep) in data.episodes().enumerate() {
@@ -108,17 +103,18 @@ impl RelativeEntropyIrl {
     /// `sampled` (`M × q` row-major, e.g. [`discounted_feature_counts`]).
     pub fn fit(&self, expert: &[f64], sampled: &[f64]) -> Result<ReirlFit> {
         if !(self.step.is_finite() && self.step > 0.0) {
-            return Err(SolveError::InvalidParameter {
-                name: "step",
-                reason: format!("must be finite and > 0, got {}", self.step),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "step",
+                    format!("must be finite and > 0, got {}", self.step),
+                ),
+            ));
         }
         check_nonneg("epsilon", self.epsilon)?;
         if self.iterations == 0 {
-            return Err(SolveError::InvalidParameter {
-                name: "iterations",
-                reason: "must be at least 1".into(),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value("iterations", "must be at least 1"),
+            ));
         }
         let q = expert.len();
         if q == 0 || sampled.is_empty() || !sampled.len().is_multiple_of(q) {

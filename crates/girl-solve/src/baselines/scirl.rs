@@ -86,10 +86,12 @@ impl Scirl {
         check_nonneg("ridge", self.ridge)?;
         check_samples(expert, q_basis, n_actions)?;
         if reward_basis.state_dim() != expert.state_dim() {
-            return Err(SolveError::InvalidParameter {
-                name: "reward_basis",
-                reason: "state dimension differs from the samples'".into(),
-            });
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "reward_basis",
+                    "state dimension differs from the samples'",
+                ),
+            ));
         }
         let gamma = self.gamma;
         let (n, k, q) = (expert.len(), q_basis.dim(), reward_basis.dim());
