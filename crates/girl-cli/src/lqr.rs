@@ -219,7 +219,7 @@ pub(crate) fn lqr_exact(a: &LqrExactArgs) -> CliResult<()> {
 pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
     let objectives = Objectives::resolve(a.objectives, a.dim, a.weights.len());
     objectives.check_weights(&a.weights, a.dim)?;
-    let settings = LqrSettings {
+    let lqr_options = LqrSettings {
         dim: a.dim,
         objectives: Some(objectives),
         gamma: a.gamma,
@@ -230,7 +230,7 @@ pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
         .and_then(|g| g.below_one("the (infinite-horizon) Riccati expert"))
         .map_err(|e| e.renamed("--gamma").to_string())?;
     let lqr = build_lqr(
-        &settings,
+        &lqr_options,
         objectives,
         50,
         InitialState::Fixed(vec![-10.0; a.dim]),

@@ -87,7 +87,7 @@ pub(crate) fn simulate_mountain_car(a: &SimulateMountainCarArgs) -> CliResult<()
     let file = File::create(&demos).map_err(|e| format!("{}: {e}", demos.display()))?;
     write_demonstrations_csv(&data, std::io::BufWriter::new(file))
         .map_err(|e| format!("{}: {e}", demos.display()))?;
-    // The paper's expert model (settings.md §8), to be fitted by maximum likelihood.
+    // The paper's expert model (docs/method.md §8), to be fitted by maximum likelihood.
     let policy = json!({
         "kind": "gibbs",
         "basis": {"kind": "polynomial", "degree": 1},
@@ -104,7 +104,7 @@ pub(crate) fn simulate_mountain_car(a: &SimulateMountainCarArgs) -> CliResult<()
         "seed": a.seed,
         "gamma": girl_envs::mountain_car::MOUNTAIN_CAR_GAMMA,
         "expert_random_action_probability": girl_envs::mountain_car::EXPERT_RANDOM_ACTION_PROBABILITY,
-        "features": "7x7 Gaussian RBFs, position-major (settings.md §8)",
+        "features": "7x7 Gaussian RBFs, position-major (docs/method.md §8)",
         "version": env!("CARGO_PKG_VERSION"),
     });
     write_out(

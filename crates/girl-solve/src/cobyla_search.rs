@@ -20,7 +20,7 @@ pub(crate) struct LinearInequality {
     pub b: f64,
 }
 
-/// The settings of one COBYLA run.
+/// The parameters of one COBYLA run.
 pub(crate) struct CobylaProblem<'a> {
     pub x0: &'a [f64],
     /// `(lower, upper)` per coordinate (may be infinite).
