@@ -439,22 +439,16 @@ fn identical_episodes_give_no_bound_rather_than_a_bound_of_zero() {
         }
         a
     };
-    let o = Command::new(env!("CARGO_BIN_EXE_girl"))
-        .args(args(true))
-        .output()
-        .unwrap();
-    let rec = json(&o);
-    assert!(
-        rec["error_bound"]["bound_l2"].is_null(),
-        "{}",
-        rec["error_bound"]
-    );
-    assert_eq!(rec["error_bound"]["unavailable"], "zero_error_radius");
-    let o = Command::new(env!("CARGO_BIN_EXE_girl"))
-        .args(args(false))
-        .output()
-        .unwrap();
-    let text = stdout(&o);
-    assert!(text.contains("Theorem 2 bound: unavailable"), "{text}");
-    assert!(!text.contains("0.0000"), "{text}");
+    // D is exactly zero: every weight vector explains the data, so the solvers refuse
+    // (SolveError::ZeroJacobian) instead of printing weights; no bound is printed either.
+    for json in [true, false] {
+        let o = Command::new(env!("CARGO_BIN_EXE_girl"))
+            .args(args(json))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains("is exactly zero"), "{err}");
+        assert!(!String::from_utf8_lossy(&o.stdout).contains("0.0000"));
+    }
 }

@@ -618,13 +618,23 @@ mod tests {
             })
         );
         let e = preprocess_jacobian(d.as_ref(), &PreprocessOptions::default()).unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "feature pre-processing (docs/method.md §4 step 2) dropped every reward feature: \
-             phi0: zero gradient, ‖D_r‖/max ‖D_s‖ = 0.000e0 (§4 step 2b); phi1: zero gradient, \
-             ‖D_r‖/max ‖D_s‖ = 0.000e0 (§4 step 2b); phi2: zero gradient, ‖D_r‖/max ‖D_s‖ = \
-             0.000e0 (§4 step 2b)"
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with(
+                "feature pre-processing (docs/method.md §4 step 2) dropped every reward feature: "
+            ),
+            "{msg}"
         );
+        // Each feature is named with the rule that dropped it.
+        for k in 0..3 {
+            assert!(
+                msg.contains(&format!(
+                    "phi{k}: {}",
+                    DropReason::ZeroGradient { relative_norm: 0.0 }
+                )),
+                "{msg}"
+            );
+        }
     }
 
     #[test]

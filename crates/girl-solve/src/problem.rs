@@ -534,7 +534,13 @@ mod tests {
         let r = IrlProblem::new(&data, &policy, Estimator::Gpomdp, 0.9).solve(Girl::new());
         match r {
             Ok(s) => assert_eq!(s.error_bound, Err(BoundUnavailable::ZeroErrorRadius)),
-            Err(e) => assert!(matches!(e, SolveError::AllFeaturesDropped { .. }), "{e}"),
+            Err(e) => assert!(
+                matches!(
+                    e,
+                    SolveError::ZeroJacobian { .. } | SolveError::AllFeaturesDropped { .. }
+                ),
+                "{e}"
+            ),
         }
     }
 
