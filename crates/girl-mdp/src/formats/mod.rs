@@ -7,8 +7,8 @@ mod npy;
 mod npz;
 pub use npy::{GRADIENTS_ARRAY, GradientArray, read_gradients_npy, read_gradients_npz};
 pub use npz::{
-    NpyArray, NpzDemonstrations, parse_npy, read_demonstrations_npz,
-    read_demonstrations_npz_with_limit, read_npz_demonstrations,
+    DemonstrationArrays, NpyArray, NpzDemonstrations, dataset_from_arrays, parse_npy,
+    read_demonstrations_npz, read_demonstrations_npz_with_limit, read_npz_demonstrations,
     read_npz_demonstrations_with_limit,
 };
 

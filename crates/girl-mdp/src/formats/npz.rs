@@ -452,6 +452,74 @@ pub fn read_npz_demonstrations_with_limit<R: Read + Seek>(
         })
         .transpose()?;
 
+    let arrays = DemonstrationArrays {
+        obs,
+        acts,
+        phi,
+        episode_starts: starts,
+        indices,
+        terminal,
+    };
+    let dataset = dataset_from_arrays(arrays, source)?;
+    Ok(NpzDemonstrations { dataset, gamma })
+}
+
+/// The arrays of the `.npz` demonstration format, decoded: read from an archive by
+/// [`read_npz_demonstrations`], or handed over from memory (the Python bindings' NumPy arrays).
+///
+/// `obs` (`total_steps × n`), `acts` (`total_steps × m`) and `phi` (`total_steps × q`) are 1-D
+/// (dimension 1) or 2-D; the episodes are given by either `episode_starts` (the `N` offsets of
+/// each episode's first row, starting at 0) or `indices` (the `N − 1` split points, as
+/// `numpy.split` uses them); `terminal` (`N` values 0/1) is optional, all episodes truncated
+/// when absent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemonstrationArrays {
+    /// States, one row per step.
+    pub obs: NpyArray,
+    /// Actions, one row per step.
+    pub acts: NpyArray,
+    /// Reward features, one row per step.
+    pub phi: NpyArray,
+    /// Row of each episode's first step (`N` entries, the first 0).
+    pub episode_starts: Option<NpyArray>,
+    /// Split points between episodes (`N − 1` entries).
+    pub indices: Option<NpyArray>,
+    /// Whether each episode ended in a terminal state (`N` entries 0/1).
+    pub terminal: Option<NpyArray>,
+}
+
+/// Assembles and validates a [`Dataset`] from the demonstration arrays, with the checks and
+/// messages of the `.npz` reader (`source` names the input; each message names the array):
+/// shapes, row counts, episode boundaries, terminal flags, then every [`Dataset`] invariant
+/// (finite values).
+pub fn dataset_from_arrays(
+    arrays: DemonstrationArrays,
+    source: &str,
+) -> Result<Dataset, FormatError> {
+    let whole = |kind, msg: String| FormatError {
+        location: Location {
+            source: source.to_string(),
+            line: None,
+            column: None,
+        },
+        kind,
+        message: msg,
+    };
+    let missing = |name: &str| {
+        whole(
+            FormatErrorKind::MissingColumn,
+            format!("missing array '{name}'"),
+        )
+    };
+    let DemonstrationArrays {
+        obs,
+        acts,
+        phi,
+        episode_starts: starts,
+        indices,
+        terminal,
+    } = arrays;
+
     let matrix = |a: &NpyArray, name: &str| -> Result<(usize, usize), FormatError> {
         match a.shape.as_slice() {
             [t] => Ok((*t, 1)),
@@ -558,13 +626,11 @@ pub fn read_npz_demonstrations_with_limit<R: Read + Seek>(
                 .collect::<Result<Vec<_>, _>>()?
         }
     };
-    let dataset =
-        Dataset::new(n, m, q, obs.data, acts.data, phi.data, offsets, terminal).map_err(|e| {
-            let kind = match e {
-                MdpError::NonFinite { .. } => FormatErrorKind::NonFinite,
-                _ => FormatErrorKind::Dataset,
-            };
-            whole(kind, e.to_string())
-        })?;
-    Ok(NpzDemonstrations { dataset, gamma })
+    Dataset::new(n, m, q, obs.data, acts.data, phi.data, offsets, terminal).map_err(|e| {
+        let kind = match e {
+            MdpError::NonFinite { .. } => FormatErrorKind::NonFinite,
+            _ => FormatErrorKind::Dataset,
+        };
+        whole(kind, e.to_string())
+    })
 }

@@ -1,0 +1,399 @@
+"""Gradient inverse reinforcement learning (Pirotta & Restelli, AAAI 2016) from Python.
+
+``girl`` recovers the reward weights an expert optimizes from its demonstrations alone: it
+estimates, for each reward feature, the policy gradient of the expert's policy (the Jacobian
+``D``, one column per feature), then finds the weights on the simplex under which that gradient
+vanishes (PGIRL, GIRL).
+
+Demonstrations are NumPy arrays, one row per step of all episodes concatenated:
+
+- ``obs``: states, shape ``(T, n)`` (or ``(T,)`` for ``n = 1``);
+- ``acts``: actions, ``(T, m)`` (or ``(T,)``);
+- ``phi``: reward features of each step, ``(T, q)`` (or ``(T,)``);
+- ``episode_starts``: the row of each episode's first step, ``(N,)``, starting at 0;
+- ``terminal`` (optional): whether each episode ended in a terminal state, ``(N,)``.
+
+Any real dtype and memory order is accepted (converted once); C-contiguous float64 arrays are
+read in place. The expert's policy is a dict in the policy-file schema of ``docs/formats.md``
+(``json.load(open("policy.json"))`` works; without ``"theta"`` the parameters are fitted by
+maximum likelihood) or a :class:`Policy`.
+
+Every function releases the GIL while it computes, so threads run fits in parallel. Bad input
+raises :class:`ValueError` with the message the ``girl`` command prints for the same input
+(``"demonstrations"`` and ``"policy"`` stand where the command names its files), wrong types
+:class:`TypeError`.
+
+Functions: :func:`fit`, :func:`jacobian`, :func:`read_demos`, :func:`simulate_lqr`,
+:func:`lqr_exact`, :func:`lqr_expert`. Results: :class:`FitResult`, :class:`JacobianResult`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from . import _girl
+
+__version__: str = _girl.__version__
+
+__all__ = [
+    "Policy",
+    "FitResult",
+    "JacobianResult",
+    "fit",
+    "jacobian",
+    "read_demos",
+    "simulate_lqr",
+    "lqr_exact",
+    "lqr_expert",
+    "__version__",
+]
+
+
+def _to_builtin(value: Any) -> Any:
+    """``json.dumps`` fallback: NumPy arrays and scalars as lists and Python numbers."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(
+        f"policy: a value of type {type(value).__name__} is not part of the policy-file schema"
+    )
+
+
+class Policy:
+    """The expert's policy model, in the policy-file schema of ``docs/formats.md``.
+
+    A ``Policy`` is validated when it is made (a :class:`ValueError` names what is wrong) and
+    can be passed wherever a policy dict is accepted. Kinds: ``"gaussian"`` (mean linear in
+    ``theta`` over a state basis, fixed covariance) and ``"gibbs"`` (softmax over discrete
+    actions). Bases: ``{"kind": "diagonal"}`` (``a_j = theta_j s_j``), ``{"kind": "linear"}``
+    (``a = K s``, ``theta`` = ``K`` row-major), ``{"kind": "polynomial", "degree": D}``,
+    ``{"kind": "rbf", "centers": [[...], ...], "width": b}``. Without ``theta``, the
+    parameters are fitted by maximum likelihood from the demonstrations.
+
+    >>> Policy({"kind": "gaussian", "basis": {"kind": "diagonal"}, "covariance": [[1.0]]}).needs_fit
+    True
+    """
+
+    __slots__ = ("_json",)
+
+    def __init__(self, spec: Union[Mapping[str, Any], "Policy"]) -> None:
+        if isinstance(spec, Policy):
+            self._json: str = spec._json
+            return
+        if not isinstance(spec, Mapping):
+            raise TypeError(
+                f"policy must be a dict in the policy-file schema or a girl.Policy, "
+                f"got {type(spec).__name__}"
+            )
+        try:
+            text = json.dumps(dict(spec), default=_to_builtin, allow_nan=False)
+        except ValueError as e:
+            raise ValueError(f"policy: {e}") from None
+        self._json = _girl.check_policy(text)
+
+    @classmethod
+    def from_json(cls, text: str) -> "Policy":
+        """The policy of a policy file's contents (JSON text)."""
+        if not isinstance(text, str):
+            raise TypeError(f"text must be a str, got {type(text).__name__}")
+        policy = cls.__new__(cls)
+        policy._json = _girl.check_policy(text)
+        return policy
+
+    @classmethod
+    def load(cls, path: Union[str, "os.PathLike[str]"]) -> "Policy":
+        """The policy of a policy file (JSON)."""
+        with open(path, encoding="utf-8") as f:
+            return cls.from_json(f.read())
+
+    @classmethod
+    def gaussian(
+        cls,
+        basis: Union[str, Mapping[str, Any]],
+        covariance: Any,
+        theta: Optional[Any] = None,
+    ) -> "Policy":
+        """A Gaussian policy ``a ~ N(theta^T psi(s), covariance)``.
+
+        ``basis`` is a basis dict or the name of a parameter-free basis (``"diagonal"``,
+        ``"linear"``); ``theta`` ``None`` means "fit by maximum likelihood".
+        """
+        spec: Dict[str, Any] = {
+            "kind": "gaussian",
+            "basis": {"kind": basis} if isinstance(basis, str) else dict(basis),
+            "covariance": covariance,
+        }
+        if theta is not None:
+            spec["theta"] = theta
+        return cls(spec)
+
+    @classmethod
+    def gibbs(
+        cls,
+        basis: Union[str, Mapping[str, Any]],
+        n_actions: int,
+        temperature: float = 1.0,
+        reference: Optional[int] = None,
+        theta: Optional[Any] = None,
+    ) -> "Policy":
+        """A Gibbs (softmax) policy over ``n_actions`` discrete actions (stored as ``a0``)."""
+        spec: Dict[str, Any] = {
+            "kind": "gibbs",
+            "basis": {"kind": basis} if isinstance(basis, str) else dict(basis),
+            "n_actions": n_actions,
+            "temperature": temperature,
+        }
+        if reference is not None:
+            spec["reference"] = reference
+        if theta is not None:
+            spec["theta"] = theta
+        return cls(spec)
+
+    @property
+    def kind(self) -> str:
+        """``"gaussian"`` or ``"gibbs"``."""
+        return str(self.to_dict()["kind"])
+
+    @property
+    def theta(self) -> Optional[np.ndarray]:
+        """The parameters, or ``None`` when they are to be fitted."""
+        theta = self.to_dict().get("theta")
+        return None if theta is None else np.asarray(theta, dtype=np.float64)
+
+    @property
+    def needs_fit(self) -> bool:
+        """Whether ``theta`` is absent (fitted by maximum likelihood when used)."""
+        return "theta" not in self.to_dict()
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The policy file's contents as a dict (a new one on every call)."""
+        return json.loads(self._json)
+
+    def to_json(self) -> str:
+        """The policy file's contents (JSON text)."""
+        return self._json
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Policy):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        return hash(self._json)
+
+    def __repr__(self) -> str:
+        return f"girl.Policy({self.to_dict()!r})"
+
+
+def _policy_json(policy: Any) -> str:
+    if isinstance(policy, Policy):
+        return policy._json
+    return Policy(policy)._json
+
+
+def _gamma(gamma: Any) -> float:
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.integer, np.floating)):
+        raise TypeError(f"gamma must be a number, got {type(gamma).__name__}")
+    return float(gamma)
+
+
+def _name(value: Any, what: str) -> str:
+    if not isinstance(value, str):
+        raise TypeError(f"{what} must be a str, got {type(value).__name__}")
+    return value
+
+
+class JacobianResult:
+    """The Jacobian ``D = dJ/dtheta`` estimated from demonstrations (:func:`jacobian`).
+
+    Attributes:
+        jacobian: ``D``, shape ``(d, q)``: rows the policy parameters, column ``r`` the policy
+            gradient of reward feature ``r``.
+        stderr: standard errors of the entries of ``D``, ``(d, q)``, or ``None`` when
+            undefined (one episode; eNAC with too few episodes).
+        covariances: per-column per-episode covariances ``C_r``, ``(q, d, d)`` (``C_r / N`` is
+            the covariance of column ``r`` of the estimate), or ``None`` when undefined.
+        n_episodes: ``N``.
+        estimator: the estimator's short name (``r``, ``rb``, ``g``, ``gb``, ``enac``).
+        warnings: notes of the estimator (e.g. why standard errors are undefined).
+        policy: the policy used, as a policy-file dict, with the fitted ``theta`` (and its
+            ``log_likelihood``) when it was fitted.
+    """
+
+    __slots__ = (
+        "jacobian",
+        "stderr",
+        "covariances",
+        "n_episodes",
+        "estimator",
+        "warnings",
+        "_policy_json",
+        "_record_json",
+    )
+
+    def __init__(self, native: Dict[str, Any]) -> None:
+        self.jacobian: np.ndarray = native["jacobian"]
+        self.stderr: Optional[np.ndarray] = native["stderr"]
+        self.covariances: Optional[np.ndarray] = native["covariances"]
+        self.n_episodes: int = native["n_episodes"]
+        self.estimator: str = native["estimator"]
+        self.warnings: List[str] = native["warnings"]
+        self._policy_json: str = native["policy_json"]
+        self._record_json: str = native["record_json"]
+
+    @property
+    def policy(self) -> Dict[str, Any]:
+        """The policy used, as a policy-file dict (with ``theta``)."""
+        return json.loads(self._policy_json)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The JSON record of ``girl jacobian --json`` for the same input."""
+        return json.loads(self._record_json)
+
+    def __repr__(self) -> str:
+        d, q = self.jacobian.shape
+        return (
+            f"<girl.JacobianResult estimator={self.estimator} n_episodes={self.n_episodes} "
+            f"jacobian {d}x{q}>"
+        )
+
+
+def jacobian(
+    obs: Any,
+    acts: Any,
+    phi: Any,
+    episode_starts: Any,
+    policy: Union[Mapping[str, Any], Policy],
+    *,
+    gamma: float,
+    estimator: str = "gb",
+    terminal: Optional[Any] = None,
+) -> JacobianResult:
+    """Estimate the per-feature policy-gradient Jacobian ``D`` with its standard errors.
+
+    Args:
+        obs, acts, phi, episode_starts, terminal: the demonstrations (see the module docs).
+        policy: the expert's policy model (dict in the policy-file schema, or a
+            :class:`Policy`); without ``theta`` it is fitted by maximum likelihood first.
+        gamma: the discount factor, in ``(0, 1]``.
+        estimator: ``"r"`` (REINFORCE), ``"rb"`` (with baseline), ``"g"`` (GPOMDP), ``"gb"``
+            (GPOMDP with baseline) or ``"enac"``; long names are accepted too.
+
+    Returns:
+        A :class:`JacobianResult`; its ``to_dict()`` is the record of ``girl jacobian --json``.
+
+    Raises:
+        ValueError: bad input (shapes, episode boundaries, non-finite values, a policy that
+            does not fit the data, an unknown estimator, ``gamma`` out of range), with the
+            ``girl`` command's message.
+        TypeError: an argument of the wrong type.
+    """
+    native = _girl.jacobian(
+        obs,
+        acts,
+        phi,
+        episode_starts,
+        terminal,
+        _policy_json(policy),
+        _gamma(gamma),
+        _name(estimator, "estimator"),
+    )
+    return JacobianResult(native)
+
+
+def read_demos(path: Union[str, "os.PathLike[str]"]) -> Dict[str, np.ndarray]:
+    """Read a demonstrations file: NumPy ``.npz`` (by extension) or CSV (``docs/formats.md``).
+
+    Returns:
+        ``{"obs": (T, n), "acts": (T, m), "phi": (T, q), "episode_starts": (N,) int64,
+        "terminal": (N,) bool}``, ready for ``fit(**demos, policy=..., gamma=...)``.
+
+    Raises:
+        FileNotFoundError, PermissionError, OSError: the file cannot be opened.
+        ValueError: the file is malformed (the message names the line and column, or the
+            array).
+    """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path must be a str or os.PathLike, got {type(path).__name__}")
+    return dict(_girl.read_demos(os.fspath(path)))
+
+
+def simulate_lqr(
+    dim: int,
+    weights: Sequence[float],
+    episodes: int,
+    seed: int,
+    *,
+    gamma: float = 0.9,
+    horizon: int = 50,
+    s0: float = -10.0,
+    s0_uniform: Optional[float] = None,
+    std: float = 1.0,
+) -> Dict[str, Any]:
+    """Demonstrations of the LQR expert optimal for ``weights`` (as ``girl simulate lqr``).
+
+    The paper's multi-objective LQR (``docs/method.md`` §2): ``A = B = I``, ``dim`` objectives
+    with ``epsilon = 0.1``, discount ``gamma``, episodes of ``horizon`` steps from
+    ``s0 * ones(dim)`` (or each component ``U[-s0_uniform, s0_uniform]``); the expert acts with
+    the discounted-Riccati gain and Gaussian noise ``std^2 I``. The same ``seed`` gives the same
+    numbers as ``girl simulate lqr --seed``.
+
+    Returns:
+        The demonstration arrays of :func:`read_demos` plus ``"policy"`` (the expert as a
+        policy-file dict) and ``"gamma"``.
+    """
+    native = _girl.simulate_lqr(
+        dim, list(weights), episodes, seed, _gamma(gamma), horizon, s0, s0_uniform, std
+    )
+    out: Dict[str, Any] = {k: native[k] for k in ("obs", "acts", "phi", "episode_starts", "terminal")}
+    out["policy"] = json.loads(native["policy_json"])
+    out["gamma"] = float(gamma)
+    return out
+
+
+def _horizon(horizon: Any) -> Optional[int]:
+    if isinstance(horizon, str) and horizon in ("inf", "infinite"):
+        return None
+    if isinstance(horizon, float) and math.isinf(horizon) and horizon > 0:
+        return None
+    if isinstance(horizon, (int, np.integer)) and not isinstance(horizon, bool):
+        if horizon <= 0:
+            raise ValueError(
+                f"horizon must be a positive number of steps or 'inf', got {horizon}"
+            )
+        return int(horizon)
+    raise TypeError(f"horizon must be an int or 'inf', got {horizon!r}")
+
+
+def lqr_exact(
+    dim: int,
+    gains: Sequence[float],
+    *,
+    gamma: float = 0.9,
+    horizon: Union[int, str, float] = 50,
+    s0: float = -10.0,
+    std: float = 1.0,
+) -> Dict[str, np.ndarray]:
+    """Exact values ``J_1..J_q`` and Jacobian ``dJ/dtheta`` of the LQR (as ``girl lqr exact``).
+
+    For the diagonal Gaussian policy ``a_j ~ N(gains_j s_j, std^2)`` on the paper's LQR
+    (``docs/method.md`` §2) from ``s0 * ones(dim)``, over ``horizon`` steps (an int) or the
+    infinite horizon (``"inf"``).
+
+    Returns:
+        ``{"values": (q,), "jacobian": (d, q)}``.
+    """
+    values, jac = _girl.lqr_exact(dim, list(gains), _gamma(gamma), _horizon(horizon), s0, std)
+    return {"values": values, "jacobian": jac}
+
+
+def lqr_expert(dim: int, weights: Sequence[float], *, gamma: float = 0.9) -> np.ndarray:
+    """The expert's gains ``k_1..k_n``: the discounted-Riccati optimal diagonal gain for
+    ``weights`` on the paper's LQR (as ``girl lqr expert``)."""
+    return _girl.lqr_expert(dim, list(weights), _gamma(gamma))

@@ -1,0 +1,275 @@
+//! Python bindings of `girl`: the native module `girl._girl` under the Python package `girl`
+//! (`crates/girl-py/python/girl`), built by maturin (`pip install ./crates/girl-py`).
+//!
+//! This crate is a thin layer over the libraries, like the `girl` command: it converts
+//! arguments (NumPy arrays, policy files as JSON text), calls the library, and converts the
+//! results back; it computes nothing of its own. The public Python API, its docstrings and type
+//! stubs live in the Python package; the functions here are its private native half and take
+//! their arguments positionally.
+//!
+//! Invariants: every computation runs with the interpreter detached (`Python::detach`), so
+//! Python threads run fits in parallel; bad input raises `ValueError` with the library's message
+//! (what the `girl` command prints), wrong types `TypeError`; a panic never reaches the
+//! interpreter (`errors::detached`).
+
+mod arrays;
+mod demos;
+mod errors;
+
+use std::path::PathBuf;
+
+use girl_envs::{Horizon, InitialState, Lqr};
+use girl_experiments::policy_file::{BuiltPolicy, LoadedPolicy, PolicySpec};
+use girl_gradient::Estimator;
+use girl_mdp::Dataset;
+use girl_policy::{GaussianPolicy, MeanModel};
+use numpy::{PyArray1, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::arrays::{matrix, vector};
+use crate::demos::DemoArgs;
+use crate::errors::{detached, value_error};
+
+/// The name a policy handed over as a dict or `girl.Policy` goes by in error messages (where
+/// the `girl` command names the policy file).
+const POLICY_SOURCE: &str = "policy";
+
+/// Parses a policy given as JSON text (the policy-file schema of docs/formats.md).
+fn parse_policy(policy_json: &str) -> PyResult<PolicySpec> {
+    PolicySpec::from_json(policy_json, POLICY_SOURCE).map_err(value_error)
+}
+
+/// Parses an estimator name as the `girl` command does.
+fn parse_estimator(name: &str) -> PyResult<Estimator> {
+    name.parse::<Estimator>().map_err(|_| {
+        value_error(format!(
+            "unknown estimator '{name}' (expected one of r, rb, g, gb, enac)"
+        ))
+    })
+}
+
+/// Checks the discount as the `girl` command does (`gamma` named as the Python argument).
+fn check_gamma(gamma: f64) -> PyResult<()> {
+    if gamma > 0.0 && gamma <= 1.0 {
+        Ok(())
+    } else {
+        Err(value_error(format!("gamma must be in (0, 1], got {gamma}")))
+    }
+}
+
+/// Serializes with serde_json; the types serialized here always can be.
+fn to_json<T: serde::Serialize + ?Sized>(value: &T) -> PyResult<String> {
+    serde_json::to_string(value).map_err(value_error)
+}
+
+/// Runs `$e` with `$p` bound to the concrete policy of a `LoadedPolicy` (the policy traits
+/// have generic methods, so there is no `dyn DifferentiablePolicy`).
+macro_rules! with_policy {
+    ($loaded:expr, $p:ident => $e:expr) => {
+        match $loaded {
+            LoadedPolicy::Gaussian($p) => $e,
+            LoadedPolicy::Gibbs($p) => $e,
+        }
+    };
+}
+
+/// Validates a policy (JSON text in the policy-file schema) and returns it re-serialized:
+/// what `girl.Policy` stores.
+#[pyfunction]
+fn check_policy(policy_json: &str) -> PyResult<String> {
+    to_json(&parse_policy(policy_json)?)
+}
+
+/// Reads a demonstrations file (`.npz` by extension, CSV otherwise) into a dict of arrays.
+#[pyfunction]
+fn read_demos<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let data = detached(py, || demos::load(&path))?;
+    demos::to_dict(py, &data)
+}
+
+/// What `girl.jacobian` returns, before the Python wrapper builds its result object.
+fn gradient_estimate<'py>(
+    py: Python<'py>,
+    data: &Dataset,
+    built: &BuiltPolicy,
+    est: &girl_gradient::GradientEstimate,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    out.set_item("jacobian", matrix(py, &est.jacobian)?)?;
+    out.set_item(
+        "stderr",
+        est.stderr.as_ref().map(|s| matrix(py, s)).transpose()?,
+    )?;
+    let covariances = match &est.covariance {
+        Some(cov) => {
+            let d = est.jacobian.nrows();
+            let flat: Vec<f64> = cov
+                .iter()
+                .flat_map(|c| (0..d).flat_map(move |i| (0..d).map(move |j| c[(i, j)])))
+                .collect();
+            Some(
+                PyArray1::from_vec(py, flat)
+                    .reshape([cov.len(), d, d])?
+                    .into_any(),
+            )
+        }
+        None => None,
+    };
+    out.set_item("covariances", covariances)?;
+    out.set_item("n_episodes", est.n_episodes)?;
+    out.set_item("total_steps", data.total_steps())?;
+    out.set_item("estimator", est.estimator.short_name())?;
+    out.set_item("warnings", est.warnings.clone())?;
+    out.set_item("policy_json", to_json(&built.spec)?)?;
+    // The record of `girl jacobian --json`.
+    let rows = |m: &faer::Mat<f64>| -> Vec<Vec<f64>> {
+        (0..m.nrows())
+            .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+            .collect()
+    };
+    let record = serde_json::json!({
+        "jacobian": rows(&est.jacobian),
+        "stderr": est.stderr.as_ref().map(rows),
+        "n_episodes": est.n_episodes,
+        "estimator": est.estimator.short_name(),
+    });
+    out.set_item("record_json", to_json(&record)?)?;
+    Ok(out)
+}
+
+/// `girl.jacobian`: the Jacobian D with standard errors and per-column covariances.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn jacobian<'py>(
+    py: Python<'py>,
+    obs: &Bound<'py, PyAny>,
+    acts: &Bound<'py, PyAny>,
+    phi: &Bound<'py, PyAny>,
+    episode_starts: &Bound<'py, PyAny>,
+    terminal: Option<&Bound<'py, PyAny>>,
+    policy_json: &str,
+    gamma: f64,
+    estimator: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    check_gamma(gamma)?;
+    let estimator = parse_estimator(estimator)?;
+    let spec = parse_policy(policy_json)?;
+    let mut args = DemoArgs::new(obs, acts, phi, episode_starts, terminal)?;
+    let payload = args.payload();
+    let (data, built, est) = detached(py, move || {
+        let data = payload.into_dataset()?;
+        let built = spec.build(&data, POLICY_SOURCE).map_err(value_error)?;
+        let est =
+            with_policy!(&built.policy, p => girl_gradient::estimate(estimator, &data, p, gamma))
+                .map_err(|e| value_error(format!("{}: {e}", demos::SOURCE)))?;
+        Ok((data, built, est))
+    })?;
+    gradient_estimate(py, &data, &built, &est)
+}
+
+/// The LQR of `girl simulate lqr` / `girl lqr exact`: `A = B = I`, the paper's objectives,
+/// discount `gamma`, episodes of `horizon` steps from `initial`.
+fn build_lqr(dim: usize, gamma: f64, horizon: usize, initial: InitialState) -> PyResult<Lqr> {
+    Lqr::builder(dim)
+        .gamma(gamma)
+        .horizon(horizon)
+        .initial_state(initial)
+        .build()
+        .map_err(value_error)
+}
+
+/// `girl.simulate_lqr`: demonstrations of the LQR expert, as `girl simulate lqr` writes them.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn simulate_lqr<'py>(
+    py: Python<'py>,
+    dim: usize,
+    weights: Vec<f64>,
+    episodes: usize,
+    seed: u64,
+    gamma: f64,
+    horizon: usize,
+    s0: f64,
+    s0_uniform: Option<f64>,
+    std: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (data, spec) = detached(py, || {
+        let initial = match s0_uniform {
+            Some(h) => InitialState::Uniform { half_width: h },
+            None => InitialState::Fixed(vec![s0; dim]),
+        };
+        let lqr = build_lqr(dim, gamma, horizon, initial)?;
+        let expert = lqr.expert_policy(&weights, std).map_err(value_error)?;
+        let data = lqr.simulate(&expert, episodes, seed).map_err(value_error)?;
+        let spec = PolicySpec::from_gaussian(&expert, None)
+            .ok_or_else(|| value_error("the LQR expert is not a diagonal or linear Gaussian"))?;
+        Ok((data, spec))
+    })?;
+    let out = demos::to_dict(py, &data)?;
+    out.set_item("policy_json", to_json(&spec)?)?;
+    Ok(out)
+}
+
+/// `girl.lqr_exact`: exact values `J_1..J_q` and Jacobian `dJ/dθ` of the diagonal Gaussian
+/// policy with `gains` and covariance `std² I` (`horizon` `None` = infinite).
+#[pyfunction]
+fn lqr_exact<'py>(
+    py: Python<'py>,
+    dim: usize,
+    gains: Vec<f64>,
+    gamma: f64,
+    horizon: Option<usize>,
+    s0: f64,
+    std: f64,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    let (values, jac) = detached(py, || {
+        let (steps, horizon) = match horizon {
+            Some(t) => (t, Horizon::Finite(t)),
+            None => (girl_envs::PAPER_HORIZON, Horizon::Infinite),
+        };
+        let lqr = build_lqr(dim, gamma, steps, InitialState::Fixed(vec![s0; dim]))?;
+        let policy = GaussianPolicy::isotropic(MeanModel::Diagonal { dim }, gains, std)
+            .map_err(value_error)?;
+        let values = lqr.exact_values(&policy, horizon).map_err(value_error)?;
+        let jac = lqr.exact_jacobian(&policy, horizon).map_err(value_error)?;
+        Ok((values, jac))
+    })?;
+    Ok((vector(py, &values), matrix(py, &jac)?))
+}
+
+/// `girl.lqr_expert`: the diagonal of the discounted-Riccati optimal gain for `weights`.
+#[pyfunction]
+fn lqr_expert<'py>(
+    py: Python<'py>,
+    dim: usize,
+    weights: Vec<f64>,
+    gamma: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let gains = detached(py, || {
+        let lqr = build_lqr(
+            dim,
+            gamma,
+            girl_envs::PAPER_HORIZON,
+            InitialState::Fixed(vec![girl_envs::PAPER_S0; dim]),
+        )?;
+        let k = lqr.optimal_gain(&weights).map_err(value_error)?;
+        Ok((0..dim).map(|j| k[(j, j)]).collect::<Vec<f64>>())
+    })?;
+    Ok(vector(py, &gains))
+}
+
+/// The native half of the `girl` package (gradient inverse reinforcement learning); use the
+/// package `girl`, not this module.
+#[pymodule(name = "_girl")]
+mod native {
+    #[pymodule_export]
+    use super::{check_policy, jacobian, lqr_exact, lqr_expert, read_demos, simulate_lqr};
+
+    /// The crate version (the package's `__version__`).
+    #[pymodule_init]
+    fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {
+        use pyo3::types::PyModuleMethods;
+        m.add("__version__", env!("CARGO_PKG_VERSION"))
+    }
+}
