@@ -17,12 +17,14 @@ mod demos;
 mod errors;
 
 use std::path::PathBuf;
+use std::time::Instant;
 
 use girl_envs::{Horizon, InitialState, Lqr};
-use girl_experiments::policy_file::{BuiltPolicy, LoadedPolicy, PolicySpec};
-use girl_gradient::Estimator;
+use girl_gradient::{Estimator, GradientEstimate};
 use girl_mdp::Dataset;
+use girl_policy::spec::{BuiltPolicy, FitInfo, LoadedPolicy, PolicySpec};
 use girl_policy::{GaussianPolicy, MeanModel};
+use girl_solve::{Girl, IrlProblem, NullSpaceSelection, Pgirl, Solver};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -34,6 +36,35 @@ use crate::errors::{detached, value_error};
 /// The name a policy handed over as a dict or `girl.Policy` goes by in error messages (where
 /// the `girl` command names the policy file).
 const POLICY_SOURCE: &str = "policy";
+
+/// The crate version, as the `girl` command reports it in its records.
+const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// `gamma_source` of the records: the discount comes from the caller, as with `girl ... --gamma`.
+const GAMMA_SOURCE: &str = "flag";
+
+/// The record of `girl jacobian --json`: the estimate's serialization plus the discount, its
+/// source and the version (the same fields, in the same order, as the command's).
+#[derive(serde::Serialize)]
+struct JacobianRecord<'a> {
+    #[serde(flatten)]
+    estimate: &'a GradientEstimate,
+    gamma: f64,
+    gamma_source: &'static str,
+    version: &'static str,
+}
+
+/// The record of `girl fit --json`: the solution's serialization plus the discount's source,
+/// the policy (with θ when fitted), the fit's report and the version.
+#[derive(serde::Serialize)]
+struct FitRecord<'a> {
+    #[serde(flatten)]
+    solution: &'a girl_solve::IrlSolution,
+    gamma_source: &'static str,
+    policy: &'a PolicySpec,
+    policy_fit: Option<&'a FitInfo>,
+    version: &'static str,
+}
 
 /// Parses a policy given as JSON text (the policy-file schema of docs/formats.md).
 fn parse_policy(policy_json: &str) -> PyResult<PolicySpec> {
@@ -93,7 +124,8 @@ fn gradient_estimate<'py>(
     py: Python<'py>,
     data: &Dataset,
     built: &BuiltPolicy,
-    est: &girl_gradient::GradientEstimate,
+    est: &GradientEstimate,
+    gamma: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
     out.set_item("jacobian", matrix(py, &est.jacobian)?)?;
@@ -122,18 +154,13 @@ fn gradient_estimate<'py>(
     out.set_item("estimator", est.estimator.short_name())?;
     out.set_item("warnings", est.warnings.clone())?;
     out.set_item("policy_json", to_json(&built.spec)?)?;
-    // The record of `girl jacobian --json`.
-    let rows = |m: &faer::Mat<f64>| -> Vec<Vec<f64>> {
-        (0..m.nrows())
-            .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
-            .collect()
+    // The record of `girl jacobian --json` (the discount given by the caller, as by --gamma).
+    let record = JacobianRecord {
+        estimate: est,
+        gamma,
+        gamma_source: GAMMA_SOURCE,
+        version: VERSION,
     };
-    let record = serde_json::json!({
-        "jacobian": rows(&est.jacobian),
-        "stderr": est.stderr.as_ref().map(rows),
-        "n_episodes": est.n_episodes,
-        "estimator": est.estimator.short_name(),
-    });
     out.set_item("record_json", to_json(&record)?)?;
     Ok(out)
 }
@@ -165,7 +192,129 @@ fn jacobian<'py>(
                 .map_err(|e| value_error(format!("{}: {e}", demos::SOURCE)))?;
         Ok((data, built, est))
     })?;
-    gradient_estimate(py, &data, &built, &est)
+    gradient_estimate(py, &data, &built, &est, gamma)
+}
+
+/// The solver of `girl fit --solver ... --selection ... --girl-mode ... --max-evals ...`, the
+/// options named as `girl.fit`'s keywords.
+fn solver_from_options(
+    solver: &str,
+    selection: &str,
+    girl_mode: &str,
+    max_evals: usize,
+    data: &Dataset,
+    gamma: f64,
+) -> PyResult<Solver> {
+    let reestimate = match girl_mode {
+        "fast" => false,
+        "reestimate" => true,
+        other => {
+            return Err(value_error(format!(
+                "unknown girl_mode '{other}' (expected fast or reestimate)"
+            )));
+        }
+    };
+    match solver {
+        "pgirl" if reestimate => Err(value_error("girl_mode='reestimate' needs solver='girl'")),
+        "pgirl" => {
+            let selection = match selection {
+                "sparsest" => NullSpaceSelection::Sparsest,
+                "max-expert-value" => NullSpaceSelection::MaxExpertValue {
+                    mu: girl_solve::expert_feature_expectations(data, gamma)
+                        .map_err(|e| value_error(format!("{}: {e}", demos::SOURCE)))?,
+                },
+                other => {
+                    return Err(value_error(format!(
+                        "unknown selection '{other}' (expected sparsest or max-expert-value)"
+                    )));
+                }
+            };
+            Ok(Pgirl::new().selection(selection).into())
+        }
+        "girl" if reestimate => Ok(Solver::GeneralGirl {
+            max_evaluations: max_evals,
+        }),
+        "girl" => Ok(Girl::new().into()),
+        other => Err(value_error(format!(
+            "unknown solver '{other}' (expected pgirl or girl)"
+        ))),
+    }
+}
+
+/// `girl.fit`: reward weights by `girl_solve::IrlProblem::solve`, with the record of
+/// `girl fit --json`.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn fit<'py>(
+    py: Python<'py>,
+    obs: &Bound<'py, PyAny>,
+    acts: &Bound<'py, PyAny>,
+    phi: &Bound<'py, PyAny>,
+    episode_starts: &Bound<'py, PyAny>,
+    terminal: Option<&Bound<'py, PyAny>>,
+    policy_json: &str,
+    gamma: f64,
+    estimator: &str,
+    solver: &str,
+    selection: &str,
+    girl_mode: &str,
+    max_evals: usize,
+    delta: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    // The command's order of checks: estimator, solver, max_evals, delta, gamma.
+    let estimator = parse_estimator(estimator)?;
+    if !matches!(solver, "pgirl" | "girl") {
+        return Err(value_error(format!(
+            "unknown solver '{solver}' (expected pgirl or girl)"
+        )));
+    }
+    if max_evals == 0 {
+        return Err(value_error("max_evals must be at least 1"));
+    }
+    if !(delta > 0.0 && delta < 1.0) {
+        return Err(value_error(format!("delta must be in (0, 1), got {delta}")));
+    }
+    check_gamma(gamma)?;
+    let spec = parse_policy(policy_json)?;
+    let mut args = DemoArgs::new(obs, acts, phi, episode_starts, terminal)?;
+    let payload = args.payload();
+    let (solution, built) = detached(py, move || {
+        let t_load = Instant::now();
+        let data = payload.into_dataset()?;
+        let load = t_load.elapsed().as_secs_f64();
+        let solver = solver_from_options(solver, selection, girl_mode, max_evals, &data, gamma)?;
+        let t_policy = Instant::now();
+        let built = spec.build(&data, POLICY_SOURCE).map_err(value_error)?;
+        let policy_fit = t_policy.elapsed().as_secs_f64();
+        let mut solution =
+            with_policy!(&built.policy, p => IrlProblem::new(&data, p, estimator, gamma)
+            .confidence_delta(delta)
+            .solve(solver))
+            .map_err(|e| value_error(format!("{}: {e}", demos::SOURCE)))?;
+        solution.timing.load = Some(load);
+        solution.timing.policy_fit = Some(policy_fit);
+        Ok((solution, built))
+    })?;
+    let record = FitRecord {
+        solution: &solution,
+        gamma_source: GAMMA_SOURCE,
+        policy: &built.spec,
+        policy_fit: built.fit.as_ref(),
+        version: VERSION,
+    };
+    let out = PyDict::new(py);
+    out.set_item("weights", vector(py, &solution.weights))?;
+    out.set_item("jacobian", matrix(py, &solution.jacobian)?)?;
+    out.set_item(
+        "stderr",
+        solution
+            .stderr
+            .as_ref()
+            .map(|s| matrix(py, s))
+            .transpose()?,
+    )?;
+    out.set_item("record_json", to_json(&record)?)?;
+    Ok(out)
 }
 
 /// The LQR of `girl simulate lqr` / `girl lqr exact`: `A = B = I`, the paper's objectives,
@@ -264,7 +413,7 @@ fn lqr_expert<'py>(
 #[pymodule(name = "_girl")]
 mod native {
     #[pymodule_export]
-    use super::{check_policy, jacobian, lqr_exact, lqr_expert, read_demos, simulate_lqr};
+    use super::{check_policy, fit, jacobian, lqr_exact, lqr_expert, read_demos, simulate_lqr};
 
     /// The crate version (the package's `__version__`).
     #[pymodule_init]

@@ -307,6 +307,195 @@ def jacobian(
     return JacobianResult(native)
 
 
+_SOLVER_OPTIONS = {
+    "selection": str,
+    "girl_mode": str,
+    "max_evals": int,
+    "delta": float,
+}
+
+
+class FitResult:
+    """Reward weights recovered from demonstrations (:func:`fit`), with everything they came from.
+
+    Attributes:
+        weights: ``w`` on the simplex, shape ``(q,)``, in the order of the ``phi`` columns;
+            dropped features have weight 0.
+        jacobian: the estimated Jacobian ``D``, ``(d, q)``.
+        stderr: standard errors of ``D``, ``(d, q)``, or ``None`` when undefined.
+
+    The other fields are those of the record of ``girl fit --json`` (``docs/formats.md``):
+    :attr:`policy`, :attr:`bound`, :attr:`diagnostics`, :attr:`timing`, :attr:`kept`,
+    :attr:`dropped`, :attr:`warnings`, ...; :meth:`to_dict` gives the whole record.
+    """
+
+    __slots__ = ("weights", "jacobian", "stderr", "_record_json", "_record")
+
+    def __init__(self, native: Dict[str, Any]) -> None:
+        self.weights: np.ndarray = native["weights"]
+        self.jacobian: np.ndarray = native["jacobian"]
+        self.stderr: Optional[np.ndarray] = native["stderr"]
+        self._record_json: str = native["record_json"]
+        self._record: Optional[Dict[str, Any]] = None
+
+    def _get(self, key: str) -> Any:
+        if self._record is None:
+            self._record = json.loads(self._record_json)
+        return self._record[key]
+
+    @property
+    def policy(self) -> Dict[str, Any]:
+        """The policy used, as a policy-file dict, with ``theta`` (and its ``log_likelihood``
+        when it was fitted by maximum likelihood)."""
+        return self.to_dict()["policy"]
+
+    @property
+    def policy_fit(self) -> Optional[Dict[str, Any]]:
+        """The maximum-likelihood fit's report (log-likelihood, iterations, convergence), or
+        ``None`` when ``theta`` was given."""
+        return self.to_dict()["policy_fit"]
+
+    @property
+    def bound(self) -> Dict[str, Any]:
+        """The Theorem 2 bound on ``||w_E - w||_2`` at confidence ``1 - delta``
+        (``bound_l2``, ``informative``, ...), or why it is unavailable (``reason``)."""
+        return self.to_dict()["error_bound"]
+
+    @property
+    def diagnostics(self) -> Dict[str, Any]:
+        """The solver's report (its ``mode``: ``pgirl``, ``fast`` or ``reestimate``)."""
+        return self.to_dict()["diagnostics"]
+
+    @property
+    def timing(self) -> Dict[str, float]:
+        """Seconds per stage: ``load`` (the arrays into a dataset), ``policy_fit``,
+        ``gradient``, ``solve`` (with its parts ``preprocess`` and ``bound``)."""
+        return self.to_dict()["timing_s"]
+
+    @property
+    def kept(self) -> List[int]:
+        """The features the solver used."""
+        return list(self._get("kept"))
+
+    @property
+    def dropped(self) -> List[Dict[str, Any]]:
+        """The features removed by pre-processing, each with its rule."""
+        return self.to_dict()["dropped"]
+
+    @property
+    def warnings(self) -> List[str]:
+        """The estimator's notes."""
+        return list(self._get("warnings"))
+
+    @property
+    def n_episodes(self) -> int:
+        """``N``."""
+        return int(self._get("n_episodes"))
+
+    @property
+    def algorithm(self) -> str:
+        """``"pgirl"`` or ``"girl"``."""
+        return str(self._get("algorithm"))
+
+    @property
+    def estimator(self) -> str:
+        """The estimator's short name."""
+        return str(self._get("estimator"))
+
+    @property
+    def gamma(self) -> float:
+        """The discount."""
+        return float(self._get("gamma"))
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The record of ``girl fit --json`` for the same input (a new dict on every call)."""
+        return json.loads(self._record_json)
+
+    def __repr__(self) -> str:
+        w = np.array2string(self.weights, precision=4, separator=", ")
+        return (
+            f"<girl.FitResult {self.algorithm}/{self.estimator} on {self.n_episodes} episodes: "
+            f"weights {w}>"
+        )
+
+
+def fit(
+    obs: Any,
+    acts: Any,
+    phi: Any,
+    episode_starts: Any,
+    policy: Union[Mapping[str, Any], Policy],
+    *,
+    gamma: float,
+    estimator: str = "gb",
+    solver: str = "pgirl",
+    terminal: Optional[Any] = None,
+    **solver_options: Any,
+) -> FitResult:
+    """Recover the reward weights the expert optimizes (PGIRL or GIRL), as ``girl fit``.
+
+    One call of the library path ``girl_solve::IrlProblem::solve``: the Jacobian ``D`` by
+    ``estimator``, the feature pre-processing, the weights by ``solver``, the Theorem 2 error
+    bound, each stage timed.
+
+    Args:
+        obs, acts, phi, episode_starts, terminal: the demonstrations (see the module docs).
+        policy: the expert's policy model (dict in the policy-file schema, or a
+            :class:`Policy`); without ``theta`` it is fitted by maximum likelihood first.
+        gamma: the discount factor, in ``(0, 1]``.
+        estimator: ``"r"``, ``"rb"``, ``"g"``, ``"gb"`` or ``"enac"``.
+        solver: ``"pgirl"`` (the plane of the per-feature gradients) or ``"girl"``.
+        **solver_options: ``selection`` (PGIRL's choice in a null space of dimension > 1:
+            ``"sparsest"``, the default, or ``"max-expert-value"``), ``girl_mode`` (``"fast"``,
+            the default: GIRL on the cached ``D``; ``"reestimate"``: the paper-faithful search),
+            ``max_evals`` (the paper-faithful search's evaluation cap, default 500), ``delta``
+            (the bound holds with probability ``1 - delta``, default 0.05).
+
+    Returns:
+        A :class:`FitResult`; its ``to_dict()`` is the record of ``girl fit --json``.
+
+    Raises:
+        ValueError: bad input, with the ``girl`` command's message (options named as here).
+        TypeError: an argument of the wrong type, or an unknown option.
+    """
+    options = {"selection": "sparsest", "girl_mode": "fast", "max_evals": 500, "delta": 0.05}
+    for key, value in solver_options.items():
+        kind = _SOLVER_OPTIONS.get(key)
+        if kind is None:
+            raise TypeError(
+                f"fit() got an unexpected keyword argument '{key}' "
+                f"(solver options: {', '.join(_SOLVER_OPTIONS)})"
+            )
+        if kind is str:
+            options[key] = _name(value, key)
+        elif kind is int:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise TypeError(f"{key} must be an int, got {type(value).__name__}")
+            if value < 0:
+                raise ValueError(f"{key} must be at least 1")
+            options[key] = int(value)
+        else:
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise TypeError(f"{key} must be a number, got {type(value).__name__}")
+            options[key] = float(value)
+    native = _girl.fit(
+        obs,
+        acts,
+        phi,
+        episode_starts,
+        terminal,
+        _policy_json(policy),
+        _gamma(gamma),
+        _name(estimator, "estimator"),
+        _name(solver, "solver"),
+        options["selection"],
+        options["girl_mode"],
+        options["max_evals"],
+        options["delta"],
+    )
+    return FitResult(native)
+
+
 def read_demos(path: Union[str, "os.PathLike[str]"]) -> Dict[str, np.ndarray]:
     """Read a demonstrations file: NumPy ``.npz`` (by extension) or CSV (``docs/formats.md``).
 

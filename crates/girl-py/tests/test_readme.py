@@ -1,0 +1,28 @@
+"""The README's Python section and examples/python run as written."""
+
+from __future__ import annotations
+
+import re
+import runpy
+
+import numpy as np
+
+from conftest import ROOT
+
+
+def test_the_readme_python_example_runs_and_recovers_the_weights(capsys):
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("## From Python", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    scope: dict = {}
+    exec(compile(code, "README.md (From Python)", "exec"), scope)
+    out = capsys.readouterr().out
+    assert "weights:" in out and "Theorem 2 bound" in out
+    assert np.abs(scope["result"].weights - [0.3, 0.7]).max() < 0.05
+    # The README shows the example script's code.
+    script = (ROOT / "examples/python/fit_lqr.py").read_text()
+    assert code.split("import girl\n", 1)[1].strip() in script
+
+
+def test_the_example_script_runs():
+    runpy.run_path(str(ROOT / "examples/python/fit_lqr.py"), run_name="__main__")
