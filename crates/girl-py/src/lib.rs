@@ -80,13 +80,12 @@ fn parse_estimator(name: &str) -> PyResult<Estimator> {
     })
 }
 
-/// Checks the discount as the `girl` command does (`gamma` named as the Python argument).
+/// Checks the discount as the `girl` command does (girl_mdp::Discount), `gamma` named as the
+/// Python argument.
 fn check_gamma(gamma: f64) -> PyResult<()> {
-    if gamma > 0.0 && gamma <= 1.0 {
-        Ok(())
-    } else {
-        Err(value_error(format!("gamma must be in (0, 1], got {gamma}")))
-    }
+    girl_mdp::Discount::new(gamma)
+        .map(|_| ())
+        .map_err(|e| value_error(e.renamed("gamma")))
 }
 
 /// Serializes with serde_json; the types serialized here always can be.
