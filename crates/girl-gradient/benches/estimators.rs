@@ -1,7 +1,7 @@
 //! Estimator throughput on the paper's LQR (docs/method.md §2): 50-step episodes, expert policy for
 //! uniform weights, `Σ = I`.
 //!
-//! `cargo bench -p girl-gradient -- --warm-up-time 1 --measurement-time 3`
+//! `cargo bench -p girl-gradient --features bench -- --warm-up-time 1 --measurement-time 3`
 //!
 //! Every bench runs inside an explicit rayon pool (`threads_1` unless the group says otherwise),
 //! so "single thread" means one worker whatever the machine.
