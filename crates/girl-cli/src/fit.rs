@@ -1,16 +1,19 @@
-//! `girl fit`: reward weights from demonstrations. Parses the arguments, loads the files, calls
-//! `girl_solve::IrlProblem::solve` and prints its `IrlSolution` (JSON: its serialization plus
-//! the policy, the discount's source and the version; text: the same in words).
+//! `girl fit`: reward weights from demonstrations, or from per-episode gradient samples. Parses
+//! the arguments, loads the files, calls `girl_solve::IrlProblem::solve` (or
+//! `girl_solve::GradientProblem::solve` for `--gradients`) and prints its `IrlSolution` (JSON:
+//! its serialization plus the policy, the discount's source and the version, and for Σ-GIRL the
+//! χ² test at the top level; text: the same in words).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
+use girl_gradient::CovarianceEstimator;
 use girl_policy::spec::{FitInfo, PolicySpec};
 use girl_solve::{
-    Algorithm, BoundUnavailable, DataDrivenBound, IrlProblem, IrlSolution, NullSpaceSelection,
-    Solver, SolverDiagnostics,
+    Algorithm, BoundUnavailable, DataDrivenBound, GradientProblem, IrlProblem, IrlSolution,
+    NullSpaceSelection, SigmaGirl, Solver, SolverDiagnostics,
 };
 use serde::Serialize;
 
@@ -22,21 +25,42 @@ use crate::common::{
 #[derive(Args, Debug)]
 pub(crate) struct FitArgs {
     /// Demonstrations (.csv or .npz).
-    #[arg(long)]
-    pub(crate) demos: PathBuf,
+    #[arg(
+        long,
+        required_unless_present = "gradients",
+        conflicts_with = "gradients"
+    )]
+    pub(crate) demos: Option<PathBuf>,
     /// Policy file (JSON); without "theta" the parameters are fitted by maximum likelihood.
-    #[arg(long)]
-    pub(crate) policy: PathBuf,
+    #[arg(
+        long,
+        required_unless_present = "gradients",
+        conflicts_with = "gradients"
+    )]
+    pub(crate) policy: Option<PathBuf>,
     /// Estimator: r, rb, g, gb or enac.
+    #[arg(
+        long,
+        required_unless_present = "gradients",
+        conflicts_with = "gradients"
+    )]
+    pub(crate) estimator: Option<String>,
+    /// Per-episode policy-gradient samples instead of demonstrations, policy and estimator: a
+    /// NumPy .npy (or .npz) array N x d x q (episodes x policy parameters x reward features,
+    /// docs/formats.md). Works with every solver but paper-faithful GIRL.
     #[arg(long)]
-    pub(crate) estimator: String,
-    /// Solver: pgirl or girl.
+    pub(crate) gradients: Option<PathBuf>,
+    /// Solver: pgirl, girl or sigma-girl.
     #[arg(long, default_value = "pgirl")]
     pub(crate) solver: String,
+    /// Σ-GIRL's covariance of vec(D): sample, diagonal or ledoit-wolf (docs/method.md §11.1;
+    /// default sample). Only with --solver sigma-girl.
+    #[arg(long)]
+    pub(crate) covariance: Option<String>,
     /// Discount factor γ in (0, 1]. Required unless the demonstrations carry it: "gamma" in a
     /// meta.json next to them (girl simulate writes one) or a scalar `gamma` in the .npz. When
-    /// both are present and differ, --gamma is used with a warning.
-    #[arg(long, allow_hyphen_values = true)]
+    /// both are present and differ, --gamma is used with a warning. Not with --gradients.
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "gradients")]
     pub(crate) gamma: Option<f64>,
     /// PGIRL's choice within a null space of dimension > 1 (q > d, few episodes): `sparsest`
     /// (the paper's ℓ½ member) or `max-expert-value` (maximize the expert's discounted feature
@@ -67,11 +91,69 @@ struct FitRecord<'a> {
     gamma_source: &'a GammaSource,
     policy: &'a PolicySpec,
     policy_fit: Option<&'a FitInfo>,
+    #[serde(flatten)]
+    test: Option<TestSummary>,
     version: &'static str,
 }
 
-/// The solver the arguments ask for; `mu` is computed only for `max-expert-value`.
-fn solver_from_args(a: &FitArgs, data: &girl_mdp::Dataset, gamma: f64) -> CliResult<Solver> {
+/// The record of `girl fit --gradients FILE --json`: the solution and the file it came from.
+#[derive(Serialize)]
+struct GradientFitRecord<'a> {
+    #[serde(flatten)]
+    solution: &'a IrlSolution,
+    gradients: String,
+    #[serde(flatten)]
+    test: Option<TestSummary>,
+    version: &'static str,
+}
+
+/// Σ-GIRL's χ² test at the top level of the JSON record: `statistic`, `dof`, `p_value` (null
+/// when the test is not applicable, with `p_value_reason` saying why).
+#[derive(Serialize)]
+struct TestSummary {
+    statistic: f64,
+    dof: i64,
+    p_value: Option<f64>,
+    p_value_reason: Option<String>,
+}
+
+impl TestSummary {
+    fn of(s: &IrlSolution) -> Option<Self> {
+        match &s.diagnostics {
+            SolverDiagnostics::SigmaGirl(d) => Some(Self {
+                statistic: d.statistic,
+                dof: d.test.dof,
+                p_value: d.test.p_value,
+                p_value_reason: d.test.not_applicable.clone(),
+            }),
+            _ => None,
+        }
+    }
+}
+
+const SOLVERS: &str = "expected pgirl, girl or sigma-girl";
+
+/// `--covariance`, which only Σ-GIRL uses.
+fn covariance_from_args(a: &FitArgs) -> CliResult<CovarianceEstimator> {
+    match &a.covariance {
+        None => Ok(CovarianceEstimator::Sample),
+        Some(_) if a.solver != "sigma-girl" => {
+            Err("--covariance applies only to --solver sigma-girl".into())
+        }
+        Some(text) => parse_covariance(text),
+    }
+}
+
+/// `sample`, `diagonal` or `ledoit-wolf`.
+pub(crate) fn parse_covariance(text: &str) -> CliResult<CovarianceEstimator> {
+    text.parse::<CovarianceEstimator>().map_err(|_| {
+        format!("unknown --covariance '{text}' (expected sample, diagonal or ledoit-wolf)").into()
+    })
+}
+
+/// The solver the arguments ask for; `mu` is computed only for `max-expert-value`, which needs
+/// demonstrations (`data`).
+fn solver_from_args(a: &FitArgs, data: Option<(&girl_mdp::Dataset, f64)>) -> CliResult<Solver> {
     let reestimate = match a.girl_mode.as_str() {
         "fast" => false,
         "reestimate" => true,
@@ -82,18 +164,28 @@ fn solver_from_args(a: &FitArgs, data: &girl_mdp::Dataset, gamma: f64) -> CliRes
         }
     };
     match a.solver.as_str() {
-        "pgirl" if reestimate => Err("--girl-mode reestimate needs --solver girl".into()),
+        "pgirl" | "sigma-girl" if reestimate => {
+            Err("--girl-mode reestimate needs --solver girl".into())
+        }
+        "sigma-girl" => Ok(SigmaGirl::new().covariance(covariance_from_args(a)?).into()),
         "pgirl" => {
             let selection = match a.selection.as_str() {
                 "sparsest" => NullSpaceSelection::Sparsest,
-                "max-expert-value" => NullSpaceSelection::MaxExpertValue {
-                    mu: girl_solve::expert_feature_expectations(data, gamma).map_err(|source| {
-                        CliError::Solve {
-                            demos: a.demos.display().to_string(),
-                            source,
-                        }
-                    })?,
-                },
+                "max-expert-value" => {
+                    let Some((data, gamma)) = data else {
+                        return Err("--selection max-expert-value needs demonstrations (the \
+                                    expert's feature expectations), not --gradients"
+                            .into());
+                    };
+                    NullSpaceSelection::MaxExpertValue {
+                        mu: girl_solve::expert_feature_expectations(data, gamma).map_err(
+                            |source| CliError::Solve {
+                                demos: source_name(a),
+                                source,
+                            },
+                        )?,
+                    }
+                }
                 other => {
                     return Err(format!(
                         "unknown --selection '{other}' (expected sparsest or max-expert-value)"
@@ -103,19 +195,42 @@ fn solver_from_args(a: &FitArgs, data: &girl_mdp::Dataset, gamma: f64) -> CliRes
             };
             Ok(girl_solve::Pgirl::new().selection(selection).into())
         }
+        "girl" if reestimate && a.gradients.is_some() => Err(
+            "--girl-mode reestimate re-estimates the gradient from demonstrations at every \
+             evaluation; with --gradients use --girl-mode fast"
+                .into(),
+        ),
         "girl" if reestimate => Ok(Solver::GeneralGirl {
             max_evaluations: a.max_evals,
         }),
         "girl" => Ok(girl_solve::Girl::new().into()),
-        other => Err(format!("unknown solver '{other}' (expected pgirl or girl)").into()),
+        other => Err(format!("unknown solver '{other}' ({SOLVERS})").into()),
     }
 }
 
+/// The input file named in messages: the demonstrations or the gradient samples.
+fn source_name(a: &FitArgs) -> String {
+    a.demos
+        .as_ref()
+        .or(a.gradients.as_ref())
+        .map(|p| p.display().to_string())
+        .unwrap_or_default()
+}
+
 pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
-    let estimator = parse_estimator(&a.estimator)?;
-    if !matches!(a.solver.as_str(), "pgirl" | "girl") {
-        return Err(format!("unknown solver '{}' (expected pgirl or girl)", a.solver).into());
+    if let Some(path) = &a.gradients {
+        return fit_gradients(a, path);
     }
+    let (Some(demos_path), Some(policy_path), Some(estimator)) =
+        (&a.demos, &a.policy, &a.estimator)
+    else {
+        return Err("--demos, --policy and --estimator are required without --gradients".into());
+    };
+    let estimator = parse_estimator(estimator)?;
+    if !matches!(a.solver.as_str(), "pgirl" | "girl" | "sigma-girl") {
+        return Err(format!("unknown solver '{}' ({SOLVERS})", a.solver).into());
+    }
+    covariance_from_args(a)?;
     if a.max_evals == 0 {
         return Err("--max-evals must be at least 1".into());
     }
@@ -130,15 +245,15 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
     spinner.enable_steady_tick(std::time::Duration::from_millis(120));
     spinner.set_message("loading demonstrations");
     let t_load = Instant::now();
-    let demos = load_demos(&a.demos)?;
+    let demos = load_demos(demos_path)?;
     let load = t_load.elapsed().as_secs_f64();
-    let (gamma, gamma_source) = resolve_gamma(a.gamma, &a.demos, &demos)?;
+    let (gamma, gamma_source) = resolve_gamma(a.gamma, demos_path, &demos)?;
     let data = &demos.data;
-    let solver = solver_from_args(a, data, gamma)?;
+    let solver = solver_from_args(a, Some((data, gamma)))?;
 
     spinner.set_message("building the policy");
     let t_policy = Instant::now();
-    let built = load_policy(&a.policy, data)?;
+    let built = load_policy(policy_path, data)?;
     let policy_fit = t_policy.elapsed().as_secs_f64();
 
     spinner.set_message("solving");
@@ -146,7 +261,7 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
         .confidence_delta(a.delta)
         .solve(solver))
     .map_err(|source| CliError::Solve {
-        demos: a.demos.display().to_string(),
+        demos: demos_path.display().to_string(),
         source,
     })?;
     spinner.finish_and_clear();
@@ -161,35 +276,89 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
             gamma_source: &gamma_source,
             policy: &built.spec,
             policy_fit: built.fit.as_ref(),
+            test: TestSummary::of(&solution),
             version: env!("CARGO_PKG_VERSION"),
         })
     } else {
-        print_out(&describe(&solution, &gamma_source, &built, a))
+        let mut o = String::new();
+        let _ = writeln!(
+            o,
+            "{} with estimator {} on {} episodes ({} steps), gamma = {} ({})",
+            mode_name(&solution),
+            estimator.short_name(),
+            solution.n_episodes,
+            data.total_steps(),
+            gamma,
+            gamma_source.describe()
+        );
+        describe_policy(&mut o, &built, policy_path);
+        describe(&mut o, &solution, a, Some(built.fit.is_some()));
+        print_out(&o)
     }
 }
 
-/// The human-readable report: what the JSON says in flags, in words.
-fn describe(
-    s: &IrlSolution,
-    gamma_source: &GammaSource,
-    built: &girl_policy::spec::BuiltPolicy,
-    a: &FitArgs,
-) -> String {
-    let mut o = String::new();
-    let mode = match (&s.algorithm, &s.diagnostics) {
+/// `girl fit --gradients FILE`: the samples' mean is `D`, no demonstrations or policy.
+fn fit_gradients(a: &FitArgs, path: &std::path::Path) -> CliResult<()> {
+    if !matches!(a.solver.as_str(), "pgirl" | "girl" | "sigma-girl") {
+        return Err(format!("unknown solver '{}' ({SOLVERS})", a.solver).into());
+    }
+    covariance_from_args(a)?;
+    if !(a.delta > 0.0 && a.delta < 1.0) {
+        return Err(format!("--delta must be in (0, 1), got {}", a.delta).into());
+    }
+    let solver = solver_from_args(a, None)?;
+    let t_load = Instant::now();
+    let samples = crate::cluster::load_gradients(path)?;
+    let load = t_load.elapsed().as_secs_f64();
+    let name = path.display().to_string();
+    let mut solution = GradientProblem::new(&samples)
+        .confidence_delta(a.delta)
+        .solve(solver)
+        .map_err(|source| CliError::Solve {
+            demos: name.clone(),
+            source,
+        })?;
+    solution.timing.load = Some(load);
+    for w in &solution.warnings {
+        eprintln!("warning: {w}");
+    }
+    if a.json {
+        print_json(&GradientFitRecord {
+            solution: &solution,
+            gradients: name,
+            test: TestSummary::of(&solution),
+            version: env!("CARGO_PKG_VERSION"),
+        })
+    } else {
+        let mut o = String::new();
+        let _ = writeln!(
+            o,
+            "{} on {} per-episode gradient samples from {name} (d = {} policy parameters, q = {} \
+             reward features; no estimator or discount: D is the samples' mean)",
+            mode_name(&solution),
+            solution.n_episodes,
+            samples.n_params(),
+            samples.n_features(),
+        );
+        describe(&mut o, &solution, a, None);
+        print_out(&o)
+    }
+}
+
+fn mode_name(s: &IrlSolution) -> &'static str {
+    match (&s.algorithm, &s.diagnostics) {
         (Algorithm::Girl, SolverDiagnostics::GeneralGirl { .. }) => "girl (paper-faithful)",
         (Algorithm::Girl, _) => "girl (fast, on the cached Jacobian)",
+        (Algorithm::SigmaGirl, _) => "sigma-girl",
         (alg, _) => alg.name(),
-    };
-    let _ = writeln!(
-        o,
-        "{mode} with estimator {} on {} episodes ({} steps), gamma = {} ({})",
-        s.estimator.short_name(),
-        s.n_episodes,
-        s.total_steps,
-        s.gamma,
-        gamma_source.describe()
-    );
+    }
+}
+
+fn describe_policy(
+    o: &mut String,
+    built: &girl_policy::spec::BuiltPolicy,
+    policy_path: &std::path::Path,
+) {
     match &built.fit {
         Some(f) => {
             let _ = writeln!(
@@ -206,9 +375,54 @@ fn describe(
             );
         }
         None => {
-            let _ = writeln!(o, "policy: theta as given in {}", a.policy.display());
+            let _ = writeln!(o, "policy: theta as given in {}", policy_path.display());
         }
     }
+}
+
+/// Σ-GIRL's χ² test in words (docs/method.md §11.3).
+fn describe_sigma(o: &mut String, d: &girl_solve::SigmaGirlDiagnostics) {
+    let shrink = d
+        .shrinkage
+        .map(|rho| format!(", shrinkage intensity {rho:.3}"))
+        .unwrap_or_default();
+    let _ = writeln!(
+        o,
+        "Σ-GIRL statistic T = {:.6} (covariance of vec(D): {}{shrink}; {} starts, best of them \
+         kept)",
+        d.statistic,
+        d.covariance,
+        d.starts.len()
+    );
+    match (d.test.p_value, &d.test.not_applicable) {
+        (Some(p), _) => {
+            let verdict = if p < 0.05 {
+                "the gradients are unlikely if the expert is optimal for a reward in the span of \
+                 the kept features: rejected at the 5% level"
+            } else {
+                "no evidence at the 5% level against the expert being optimal for a reward in \
+                 the span of the kept features"
+            };
+            let _ = writeln!(
+                o,
+                "chi-square test with {} degree{} of freedom: p-value {p:.4}; {verdict}",
+                d.test.dof,
+                if d.test.dof == 1 { "" } else { "s" }
+            );
+        }
+        (None, reason) => {
+            let _ = writeln!(
+                o,
+                "chi-square test: not applicable ({})",
+                reason.as_deref().unwrap_or("no reason given")
+            );
+        }
+    }
+}
+
+/// The human-readable report of a solution: weights, dropped features, the solver's notes, the
+/// bound and the timings (`policy_fitted`: whether θ was fitted, `None` without a policy).
+fn describe(o: &mut String, s: &IrlSolution, a: &FitArgs, policy_fitted: Option<bool>) {
     let _ = writeln!(o, "{:>8} {:>12}", "feature", "weight");
     for (i, w) in s.weights.iter().enumerate() {
         let _ = writeln!(o, "{:>8} {:>12.6}", format!("phi{i}"), w);
@@ -244,6 +458,7 @@ fn describe(
                 );
             }
         }
+        SolverDiagnostics::SigmaGirl(d) => describe_sigma(o, d),
         SolverDiagnostics::GeneralGirl {
             diagnostics,
             max_evaluations,
@@ -299,16 +514,21 @@ fn describe(
         }
     }
     let t = &s.timing;
+    let policy = match policy_fitted {
+        Some(fitted) => format!(
+            ", policy {} {}",
+            if fitted { "fit" } else { "build" },
+            format_seconds(t.policy_fit.unwrap_or(0.0))
+        ),
+        None => String::new(),
+    };
     let _ = writeln!(
         o,
-        "time: load {}, policy {} {}, gradient {}, solve {} (pre-processing {}, bound {})",
+        "time: load {}{policy}, gradient {}, solve {} (pre-processing {}, bound {})",
         format_seconds(t.load.unwrap_or(0.0)),
-        if built.fit.is_some() { "fit" } else { "build" },
-        format_seconds(t.policy_fit.unwrap_or(0.0)),
         format_seconds(t.gradient),
         format_seconds(t.solve),
         format_seconds(t.preprocess),
         format_seconds(t.bound)
     );
-    o
 }

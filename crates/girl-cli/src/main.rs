@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 
 #[macro_use]
 mod common;
+mod cluster;
 mod fit;
 mod jacobian;
 mod lqr;
@@ -37,8 +38,10 @@ enum Command {
     Lqr(LqrCommand),
     /// Estimate the per-feature policy-gradient Jacobian D from demonstrations.
     Jacobian(jacobian::JacobianArgs),
-    /// Recover reward weights from demonstrations (PGIRL or GIRL).
+    /// Recover reward weights from demonstrations or gradient samples (PGIRL, GIRL, Σ-GIRL).
     Fit(fit::FitArgs),
+    /// Group agents by the intention (reward weights) they pursue (Σ-GIRL EM clustering).
+    Cluster(cluster::ClusterArgs),
     /// The classic mountain car.
     #[command(subcommand, name = "mountain-car")]
     MountainCar(MountainCarCommand),
@@ -59,6 +62,7 @@ fn main() -> ExitCode {
         Command::Lqr(LqrCommand::Expert(a)) => lqr::lqr_expert(a),
         Command::Jacobian(a) => jacobian::jacobian_command(a),
         Command::Fit(a) => fit::fit_command(a),
+        Command::Cluster(a) => cluster::cluster_command(a),
         Command::MountainCar(MountainCarCommand::Replay(a)) => mountain_car::replay_command(a),
         Command::Simulate(SimulateCommand::MountainCar(a)) => {
             mountain_car::simulate_mountain_car(a)

@@ -63,7 +63,33 @@ struct FitRecord<'a> {
     gamma_source: &'static str,
     policy: &'a PolicySpec,
     policy_fit: Option<&'a FitInfo>,
+    /// Σ-GIRL's χ² test at the top level, as `girl fit --json` writes it.
+    #[serde(flatten)]
+    test: Option<TestSummary>,
     version: &'static str,
+}
+
+/// `statistic`, `dof`, `p_value`, `p_value_reason` of a Σ-GIRL solution (as the command).
+#[derive(serde::Serialize)]
+struct TestSummary {
+    statistic: f64,
+    dof: i64,
+    p_value: Option<f64>,
+    p_value_reason: Option<String>,
+}
+
+impl TestSummary {
+    fn of(s: &girl_solve::IrlSolution) -> Option<Self> {
+        match &s.diagnostics {
+            girl_solve::SolverDiagnostics::SigmaGirl(d) => Some(Self {
+                statistic: d.statistic,
+                dof: d.test.dof,
+                p_value: d.test.p_value,
+                p_value_reason: d.test.not_applicable.clone(),
+            }),
+            _ => None,
+        }
+    }
 }
 
 /// Parses a policy given as JSON text (the policy-file schema of docs/formats.md).
@@ -214,7 +240,10 @@ fn solver_from_options(
         }
     };
     match solver {
-        "pgirl" if reestimate => Err(value_error("girl_mode='reestimate' needs solver='girl'")),
+        "pgirl" | "sigma-girl" if reestimate => {
+            Err(value_error("girl_mode='reestimate' needs solver='girl'"))
+        }
+        "sigma-girl" => Ok(girl_solve::SigmaGirl::new().into()),
         "pgirl" => {
             let selection = match selection {
                 "sparsest" => NullSpaceSelection::Sparsest,
@@ -235,7 +264,7 @@ fn solver_from_options(
         }),
         "girl" => Ok(Girl::new().into()),
         other => Err(value_error(format!(
-            "unknown solver '{other}' (expected pgirl or girl)"
+            "unknown solver '{other}' (expected pgirl, girl or sigma-girl)"
         ))),
     }
 }
@@ -262,9 +291,9 @@ fn fit<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     // The command's order of checks: estimator, solver, max_evals, delta, gamma.
     let estimator = parse_estimator(estimator)?;
-    if !matches!(solver, "pgirl" | "girl") {
+    if !matches!(solver, "pgirl" | "girl" | "sigma-girl") {
         return Err(value_error(format!(
-            "unknown solver '{solver}' (expected pgirl or girl)"
+            "unknown solver '{solver}' (expected pgirl, girl or sigma-girl)"
         )));
     }
     if max_evals == 0 {
@@ -299,6 +328,7 @@ fn fit<'py>(
         gamma_source: GAMMA_SOURCE,
         policy: &built.spec,
         policy_fit: built.fit.as_ref(),
+        test: TestSummary::of(&solution),
         version: VERSION,
     };
     let out = PyDict::new(py);

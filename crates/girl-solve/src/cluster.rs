@@ -76,8 +76,10 @@ impl IntentionAgent {
     }
 }
 
-/// Why the EM iteration stopped.
+/// Why the EM iteration stopped (serialized as its [`name`](Self::name)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 #[non_exhaustive]
 pub enum ClusterTermination {
     /// The soft assignments changed by less than `tolerance` (max abs) in one iteration.
@@ -98,6 +100,7 @@ impl ClusterTermination {
 
 /// One EM restart.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct RestartReport {
     /// The agent whose individual Σ-GIRL weights seeded the first cluster.
     pub first_agent: usize,
@@ -109,8 +112,10 @@ pub struct RestartReport {
     pub termination: ClusterTermination,
 }
 
-/// The clustering's output (the best restart: lowest loss, ties to the first).
+/// The clustering's output (the best restart: lowest loss, ties to the first). Serialized, it
+/// is the record of `girl cluster --json` (docs/formats.md).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct ClusteringResult {
     /// `argmax_k z_jk` per agent. Clusters are numbered by their lowest-index agent (agent 0's
     /// cluster is 0, the next agent in a new cluster opens 1, ...); clusters with no agent come

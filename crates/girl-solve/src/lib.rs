@@ -2,7 +2,8 @@
 //! PGIRL, GIRL and the Theorem 2 error bound.
 //!
 //! **Start here:** [`IrlProblem`] — a dataset, the expert's policy, an estimator and `γ` —
-//! solved by a [`Solver`] (PGIRL, fast GIRL or paper-faithful GIRL) into one [`IrlSolution`]:
+//! solved by a [`Solver`] (PGIRL, fast GIRL, paper-faithful GIRL or Σ-GIRL) into one
+//! [`IrlSolution`] ([`GradientProblem`]: the same from per-episode gradient samples alone):
 //! weights on the simplex, kept and dropped features, `D` with its standard errors, the solver's
 //! diagnostics, the Theorem 2 bound (or why it is unavailable) and the time of each stage.
 //!
@@ -86,7 +87,10 @@ pub use preprocess::{
     DropReason, DroppedFeature, FeatureSelection, PreprocessOptions, preprocess_dataset,
     preprocess_jacobian,
 };
-pub use problem::{Algorithm, IrlProblem, IrlSolution, Solver, SolverDiagnostics, Timing};
+pub use problem::{
+    Algorithm, GradientProblem, IrlProblem, IrlSolution, SigmaGirlDiagnostics, Solver,
+    SolverDiagnostics, Timing,
+};
 pub use sigma::{
     ChiSquareTest, SigmaGirl, SigmaGirlResult, SigmaObjective, SigmaStart, SigmaTermination,
     StartOrigin,

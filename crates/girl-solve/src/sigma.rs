@@ -16,7 +16,7 @@ use girl_gradient::{CovarianceEstimator, GradientSamples, JacobianCovariance};
 
 use crate::chi2::chi_square_sf;
 use crate::linalg::check_finite;
-use crate::preprocess::{DroppedFeature, PreprocessOptions, preprocess_jacobian};
+use crate::preprocess::{DroppedFeature, FeatureSelection, PreprocessOptions, preprocess_jacobian};
 use crate::simplex::project_onto_simplex;
 use crate::{Girl, Pgirl, Result, SolveError};
 
@@ -436,8 +436,10 @@ fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
     }
 }
 
-/// Why one projected-gradient run stopped.
+/// Why one projected-gradient run stopped (serialized as its [`name`](Self::name)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 #[non_exhaustive]
 pub enum SigmaTermination {
     /// The projected gradient `‖Π_Δ(ω − ∇T) − ω‖_∞` fell below
@@ -465,7 +467,8 @@ impl SigmaTermination {
     }
 }
 
-/// Where a start came from.
+/// Where a start came from (serialized as its `Display` form: `pgirl`, `girl`, `barycenter`,
+/// `vertex 2`, `given`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StartOrigin {
     /// PGIRL's weights on `D̂` (docs/method.md §4).
@@ -492,8 +495,16 @@ impl std::fmt::Display for StartOrigin {
     }
 }
 
+#[cfg(feature = "serde")]
+impl serde::Serialize for StartOrigin {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 /// One start of the multi-start search and where it ended.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct SigmaStart {
     /// Where the start came from.
     pub origin: StartOrigin,
@@ -512,6 +523,7 @@ pub struct SigmaStart {
 /// The asymptotic χ² test of "the expert is optimal for some reward in the span of the kept
 /// features" (docs/method.md §11.3).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct ChiSquareTest {
     /// `d − (k − 1)`, `k` kept features (may be `≤ 0`, then the test is not applicable).
     pub dof: i64,
@@ -523,6 +535,7 @@ pub struct ChiSquareTest {
 
 /// Σ-GIRL's output.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct SigmaGirlResult {
     /// `ω ∈ Δ^{q−1}` minimizing `T`, dropped features at 0.
     pub weights: Vec<f64>,
@@ -680,6 +693,7 @@ pub struct SigmaGirl {
     preprocess: PreprocessOptions,
     ridge: f64,
     spg: SpgOptions,
+    covariance: CovarianceEstimator,
 }
 
 impl Default for SigmaGirl {
@@ -690,7 +704,9 @@ impl Default for SigmaGirl {
 
 impl SigmaGirl {
     /// Defaults: ridge `1e-8`, at most 2000 steps per start, projected-gradient tolerance
-    /// `1e-9·max(1, T)`, objective tolerance `1e-14·max(1, T)`.
+    /// `1e-9·max(1, T)`, objective tolerance `1e-14·max(1, T)`, the sample covariance of
+    /// `vec(D̂)` when [`IrlProblem`](crate::IrlProblem) or
+    /// [`GradientProblem`](crate::GradientProblem) estimates it.
     pub fn new() -> Self {
         Self {
             preprocess: PreprocessOptions::default(),
@@ -700,7 +716,27 @@ impl SigmaGirl {
                 gradient_tolerance: 1e-9,
                 objective_tolerance: 1e-14,
             },
+            covariance: CovarianceEstimator::Sample,
         }
+    }
+
+    /// How [`IrlProblem`](crate::IrlProblem) and [`GradientProblem`](crate::GradientProblem)
+    /// estimate the covariance of `vec(D̂)` for this solver (docs/method.md §11.1; default
+    /// [`CovarianceEstimator::Sample`]). [`solve`](Self::solve) takes the covariance itself and
+    /// [`solve_samples`](Self::solve_samples) its estimator explicitly.
+    pub fn covariance(mut self, estimator: CovarianceEstimator) -> Self {
+        self.covariance = estimator;
+        self
+    }
+
+    /// The covariance estimator set by [`covariance`](Self::covariance).
+    pub fn covariance_estimator(&self) -> CovarianceEstimator {
+        self.covariance
+    }
+
+    /// The pre-processing options (docs/method.md §4 step 2b).
+    pub(crate) fn preprocess(&self) -> &PreprocessOptions {
+        &self.preprocess
     }
 
     /// The pre-processing tolerances (docs/method.md §4 step 2b).
@@ -764,14 +800,44 @@ impl SigmaGirl {
         self.solve(&samples.mean(), &covariance)
     }
 
-    /// Σ-GIRL on a Jacobian estimate `D̂` (`d × q`) and the covariance of `vec(D̂)`.
+    /// Σ-GIRL on a Jacobian estimate `D̂` (`d × q`) and the covariance of `vec(D̂)`, on the
+    /// features kept by the pre-processing of docs/method.md §4 step 2b applied to `D̂`.
     pub fn solve(
         &self,
         jacobian: &Mat<f64>,
         covariance: &JacobianCovariance,
     ) -> Result<SigmaGirlResult> {
         self.check()?;
+        check_finite(jacobian.as_ref(), "the Jacobian")?;
         let selection = preprocess_jacobian(jacobian.as_ref(), &self.preprocess)?;
+        self.solve_selected(jacobian, covariance, selection)
+    }
+
+    /// Σ-GIRL with a feature selection computed beforehand (e.g.
+    /// [`preprocess_dataset`](crate::preprocess_dataset) on the demonstrations `D̂` came from,
+    /// §4 step 2a): the features it drops get weight 0 and do not count in the degrees of
+    /// freedom (§11.3).
+    ///
+    /// Errors: as [`solve`](Self::solve); a selection that does not fit `q` features
+    /// ([`SolveError::InvalidParameter`]) or keeps none ([`SolveError::AllFeaturesDropped`]).
+    pub fn solve_with_selection(
+        &self,
+        jacobian: &Mat<f64>,
+        covariance: &JacobianCovariance,
+        selection: &FeatureSelection,
+    ) -> Result<SigmaGirlResult> {
+        self.check()?;
+        check_finite(jacobian.as_ref(), "the Jacobian")?;
+        selection.check_against(jacobian.ncols())?;
+        self.solve_selected(jacobian, covariance, selection.clone())
+    }
+
+    fn solve_selected(
+        &self,
+        jacobian: &Mat<f64>,
+        covariance: &JacobianCovariance,
+        selection: FeatureSelection,
+    ) -> Result<SigmaGirlResult> {
         let (d, q) = (jacobian.nrows(), jacobian.ncols());
         let kept = selection.kept.clone();
         let k = kept.len();
