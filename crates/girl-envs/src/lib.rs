@@ -18,6 +18,43 @@
 //! Conventions (`docs/method.md` §1): the action mean is `a = K s` (`K` negative for a stabilizing
 //! gain), reward features are negative costs, `D` is `d × q` with column `r` the gradient of
 //! objective `r`, weights live on the simplex.
+//!
+//! # Example
+//!
+//! The exact (infinite-horizon) Jacobian of the paper's 2-D LQR at its discounted Riccati expert:
+//! it annihilates the expert's weights, and it matches central finite differences of the exact
+//! values `J_r(θ)` (the gain `K = diag(θ)`).
+//!
+//! ```
+//! use girl_envs::{Horizon, Lqr};
+//! use girl_policy::{DifferentiablePolicy, GaussianPolicy};
+//!
+//! let lqr = Lqr::paper(2)?;
+//! let expert = lqr.expert_policy(&[0.3, 0.7], 1.0)?; // optimal for ω = (0.3, 0.7)
+//! let horizon = Horizon::Infinite;
+//! let d = lqr.exact_jacobian(&expert, horizon)?; // d × q = 2 × 2
+//! // The expert is optimal for ω: the ω-weighted gradient Dω vanishes.
+//! for i in 0..2 {
+//!     assert!((0.3 * d[(i, 0)] + 0.7 * d[(i, 1)]).abs() < 1e-9);
+//! }
+//! // Column r is ∂J_r/∂θ: compare with finite differences of the exact values.
+//! let at = |theta: Vec<f64>| {
+//!     GaussianPolicy::new(expert.mean_model().clone(), theta, expert.covariance().to_vec())
+//! };
+//! let h = 1e-6;
+//! for i in 0..2 {
+//!     let mut theta = expert.params().to_vec();
+//!     theta[i] += h;
+//!     let plus = lqr.exact_values(&at(theta.clone())?, horizon)?;
+//!     theta[i] -= 2.0 * h;
+//!     let minus = lqr.exact_values(&at(theta)?, horizon)?;
+//!     for r in 0..2 {
+//!         let fd = (plus[r] - minus[r]) / (2.0 * h);
+//!         assert!((fd - d[(i, r)]).abs() < 1e-6 * (1.0 + fd.abs()), "{fd} vs {}", d[(i, r)]);
+//!     }
+//! }
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod error;
 mod linalg;

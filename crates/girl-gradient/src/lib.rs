@@ -37,6 +37,30 @@
 //! (data arrive as a [`girl_mdp::Dataset`]; simulation appears only in this crate's tests and
 //! benches, through `girl-envs`), never draws random numbers, never prints or writes files, and
 //! knows nothing about reward recovery (that is `girl-solve`).
+//!
+//! # Example
+//!
+//! GB on 500 episodes of the paper's 2-D LQR, against the exact Jacobian of `girl-envs`: every
+//! entry lies within 5 standard errors of the truth (seeded, so this check is deterministic).
+//!
+//! ```
+//! use girl_envs::{Horizon, Lqr};
+//! use girl_gradient::{Estimator, estimate};
+//!
+//! let lqr = Lqr::paper(2)?;
+//! let expert = lqr.expert_policy(&[0.3, 0.7], 1.0)?;
+//! let demos = lqr.simulate(&expert, 500, 7)?; // 500 episodes of 50 steps, seed 7
+//! let est = estimate(Estimator::GpomdpBaseline, &demos, &expert, lqr.gamma())?;
+//! let exact = lqr.exact_jacobian(&expert, Horizon::Finite(50))?;
+//! let stderr = est.stderr.as_ref().expect("estimate reports standard errors");
+//! for i in 0..2 {
+//!     for r in 0..2 {
+//!         let z = (est.jacobian[(i, r)] - exact[(i, r)]) / stderr[(i, r)];
+//!         assert!(z.abs() < 5.0, "entry ({i}, {r}): z = {z}");
+//!     }
+//! }
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod covariance;
 mod enac;
