@@ -24,7 +24,7 @@ usage: cargo xtask reproduce [EXPERIMENT...] [--quick] [--out DIR] [--seed N] [-
                              [--threads N] [--no-progress]
        cargo xtask reproduce merge DIR_OR_FILE... [--out DIR]
 
-EXPERIMENT: all (default) | fig1 | fig2 | table1 | fig3 | estimators | fig4
+EXPERIMENT: all (default) | fig1 | fig2 | table1 | fig3 | estimators | fig4 | sigma
   --quick        reduced grid (used by CI; well under a minute)
   --out DIR      output directory (default: results)
   --seed N       master seed (default: 2016)

@@ -209,6 +209,8 @@ experiments! {
     estimators: Estimators => estimators::EstimatorCheck,
     /// Fig. 4 (mountain car), §7.5 and §8.
     fig4: Fig4 => fig4::Fig4,
+    /// Σ-GIRL and multiple intentions (not in the paper), §7.7 and §11.
+    sigma: Sigma => crate::sigma::SigmaExperiment,
 }
 
 impl Experiment {

@@ -38,6 +38,7 @@ pub mod protocol;
 pub mod provenance;
 pub mod report;
 pub mod shard;
+pub mod sigma;
 pub mod stats;
 pub mod table1;
 #[cfg(test)]

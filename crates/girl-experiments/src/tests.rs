@@ -10,7 +10,7 @@ use crate::provenance::Provenance;
 use crate::report::{RunInfo, write_outputs};
 use crate::shard::{Shard, merge, read_shard_file, run_shard};
 use crate::vocabulary::Algorithm;
-use crate::{NoProgress, fig1, fig2, fig3, fig4, table1};
+use crate::{NoProgress, fig1, fig2, fig3, fig4, sigma, table1};
 
 /// A grid small enough for debug tests, covering every experiment.
 fn tiny_spec(with_table1: bool) -> GridSpec {
@@ -57,6 +57,14 @@ fn tiny_spec(with_table1: bool) -> GridSpec {
             reirl_trajectory_steps: 50,
             ..fig4::Fig4Settings::default()
         },
+    });
+    spec.sigma = Some(sigma::SigmaConfig {
+        agents_per_intention: 2,
+        episodes: vec![5, 10],
+        repetitions: 1,
+        calibration_episodes: vec![20],
+        calibration_datasets: 3,
+        ..sigma::SigmaConfig::quick()
     });
     spec.validate().expect("valid tiny grid");
     spec
@@ -265,7 +273,15 @@ fn every_figure_is_written_as_svg_and_png() {
     };
     write_outputs(&spec, &records, &dir, &info).expect("outputs");
     for stem in [
-        "fig1", "fig2a", "fig2b", "table1", "fig3a", "fig3b", "fig3c", "fig4",
+        "fig1",
+        "fig2a",
+        "fig2b",
+        "table1",
+        "fig3a",
+        "fig3b",
+        "fig3c",
+        "fig4",
+        "sigma_clustering",
     ] {
         let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).expect("svg");
         assert!(svg.contains("<svg") && svg.contains("<text"), "{stem}.svg");
@@ -287,6 +303,8 @@ fn every_figure_is_written_as_svg_and_png() {
         "estimators.csv",
         "fig4.csv",
         "fig4_cells.csv",
+        "sigma_clustering.csv",
+        "sigma_calibration.csv",
         "cells.jsonl",
     ] {
         let text = std::fs::read_to_string(dir.join(csv)).expect(csv);
@@ -299,6 +317,7 @@ fn every_figure_is_written_as_svg_and_png() {
         "## Table 1",
         "## Fig. 3a-c",
         "## Fig. 4",
+        "## Σ-GIRL and multiple intentions",
     ] {
         assert!(report.contains(heading), "{heading}");
     }
