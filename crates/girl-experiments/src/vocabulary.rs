@@ -138,7 +138,7 @@ pub fn panel_letter(i: usize) -> char {
     (b'a' + (i % 26) as u8) as char
 }
 
-/// `serde` for an [`Estimator`](girl_gradient::Estimator) as its short name (`r`, `rb`, `g`,
+/// `serde` for an [`Estimator`] as its short name (`r`, `rb`, `g`,
 /// `gb`, `enac`).
 pub mod estimator_name {
     use girl_gradient::Estimator;
@@ -156,7 +156,7 @@ pub mod estimator_name {
     }
 }
 
-/// `serde` for a list of [`Estimator`](girl_gradient::Estimator)s as short names.
+/// `serde` for a list of [`Estimator`]s as short names.
 pub mod estimator_names {
     use girl_gradient::Estimator;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
