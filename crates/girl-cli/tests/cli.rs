@@ -1,48 +1,8 @@
 //! The `girl` command end to end: real files, exit codes and messages.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn girl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_girl"))
-        .args(args)
-        .output()
-        .expect("run girl")
-}
-
-/// A fresh directory under the system temp dir, unique per test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("girl-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn write(dir: &Path, name: &str, contents: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, contents).unwrap();
-    p.display().to_string()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout_json(o: &Output) -> serde_json::Value {
-    assert!(o.status.success(), "failed: {}", stderr(o));
-    serde_json::from_slice(&o.stdout).expect("JSON on stdout")
-}
-
-/// Asserts a clean failure: exit code 1, one `error:` line containing every fragment, no panic.
-fn assert_fails(o: &Output, fragments: &[&str]) {
-    let err = stderr(o);
-    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
-    assert!(err.starts_with("error: "), "{err}");
-    assert!(!err.contains("panicked"), "{err}");
-    for f in fragments {
-        assert!(err.contains(f), "expected '{f}' in: {err}");
-    }
-}
+use common::{assert_fails, girl, scratch, stderr, stdout_json, write};
 
 const POLICY_1D: &str =
     r#"{"kind":"gaussian","basis":{"kind":"diagonal"},"theta":[-0.5],"covariance":[[1]]}"#;

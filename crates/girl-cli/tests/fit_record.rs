@@ -6,35 +6,16 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-fn girl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_girl"))
-        .args(args)
-        .output()
-        .expect("run girl")
-}
+mod common;
+
+use common::{girl, scratch, stderr, stdout, stdout_json};
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("girl-fit-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    assert!(o.status.success(), "failed: {}", stderr(o));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
 fn json(o: &Output) -> Value {
-    serde_json::from_str(&stdout(o)).expect("JSON on stdout")
+    stdout_json(o)
 }
 
 /// Every field of `expected` is in `actual` with the same value; numbers agree to `tol`

@@ -3,25 +3,10 @@
 //! real binary.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
 
-fn girl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_girl"))
-        .args(args)
-        .output()
-        .expect("run girl")
-}
+mod common;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("girl-simlqr-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{assert_fails, girl, scratch, stderr};
 
 fn json_file(p: PathBuf) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap()
@@ -208,10 +193,6 @@ fn state_action_objectives_in_more_dimensions_and_errors() {
             out_s,
         ];
         args.extend(extra);
-        let o = girl(&args);
-        let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(1), "{err}");
-        assert!(err.contains(fragment), "expected '{fragment}' in {err}");
-        assert!(!err.contains("panicked"), "{err}");
+        assert_fails(&girl(&args), &[fragment]);
     }
 }

@@ -152,8 +152,7 @@ fn declared_shapes_are_checked_against_each_other_and_the_limit_before_inflating
     assert_eq!(e.kind, FormatErrorKind::Dataset);
     assert!(e.to_string().contains("'acts'"), "{e}");
     assert!(
-        e.to_string()
-            .contains("declares 4 rows but 'obs' declares 134217728"),
+        e.to_string().contains("has 4 rows but 'obs' has 134217728"),
         "{e}"
     );
     // Consistent declarations of 3 GiB: refused by the memory limit, not after allocating.

@@ -52,17 +52,8 @@ def same_message_as_cli(cli, tmp_path: Path, demos, policy=POLICY_1D, estimator=
     with pytest.raises(ValueError) as info:
         call_jacobian(arrays, policy if isinstance(policy, dict) else json.loads(policy),
                       estimator=estimator, gamma=gamma)
-    if KNOWN_GAPS.get(expected.split(":")[0]) and any(g in expected for g in KNOWN_GAPS.values()):
-        # Known gap: the .npz reader now checks row counts from the array headers before
-        # decoding ("declares"); girl_mdp::formats::dataset_from_arrays still says "has".
-        assert str(info.value).split(":")[0] == expected.split(":")[0]
-        return str(info.value)
     assert str(info.value) == expected
     return expected
-
-
-KNOWN_GAPS = {"demonstrations (array 'acts')": "declares",
-              "demonstrations (array 'episode_starts')": "declares"}
 
 
 BAD_ARRAYS = {

@@ -377,7 +377,7 @@ pub fn read_npz_demonstrations_with_limit<R: Read + Seek>(
                 source,
                 NAMES[i],
                 FormatErrorKind::Dataset,
-                format!("declares {t} rows but 'obs' declares {t_declared}"),
+                format!("has {t} rows but 'obs' has {t_declared}"),
             ));
         }
     }
@@ -389,10 +389,7 @@ pub fn read_npz_demonstrations_with_limit<R: Read + Seek>(
                 source,
                 NAMES[i],
                 FormatErrorKind::Dataset,
-                format!(
-                    "declares {} entries for a dataset of {t_declared} rows",
-                    h.count
-                ),
+                format!("has {} entries for a dataset of {t_declared} rows", h.count),
             ));
         }
     }
