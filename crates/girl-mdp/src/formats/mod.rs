@@ -5,7 +5,10 @@
 
 mod npy;
 mod npz;
-pub use npy::{GRADIENTS_ARRAY, GradientArray, read_gradients_npy, read_gradients_npz};
+pub use npy::{
+    GRADIENTS_ARRAY, GradientArray, read_gradients_npy, read_gradients_npy_with_limit,
+    read_gradients_npz, read_gradients_npz_with_limit,
+};
 pub use npz::{
     DemonstrationArrays, NpyArray, NpzDemonstrations, dataset_from_arrays, parse_npy,
     read_demonstrations_npz, read_demonstrations_npz_with_limit, read_npz_demonstrations,
@@ -18,7 +21,7 @@ use std::fmt;
 use std::io::{Read, Write};
 use std::rc::Rc;
 
-use crate::{Dataset, DatasetBuilder, MdpError};
+use crate::{Dataset, DatasetBuilder, MdpError, SizeLimit};
 
 /// Where in an input a problem is.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -347,7 +350,22 @@ fn layout(source: &str, line: u64, header: &csv::StringRecord) -> Result<Layout,
 ///
 /// Line numbers in errors are physical lines of the input (line breaks `\n`, `\r\n` or `\r`,
 /// blank lines counted); echoed input is cut to [`ECHO_LIMIT`] characters.
+///
+/// The values read are held within the default [`SizeLimit`]
+/// ([`read_demonstrations_csv_with_limit`] takes another).
 pub fn read_demonstrations_csv<R: Read>(reader: R, source: &str) -> Result<Dataset, FormatError> {
+    read_demonstrations_csv_with_limit(reader, source, SizeLimit::default())
+}
+
+/// [`read_demonstrations_csv`] within `limit`: before each row is stored, the values stored so
+/// far (`rows · (n + m + q)` numbers of 8 bytes, twice over for the growth of the arrays) are
+/// checked against it, so an input too large for the limit is an error naming the line where
+/// it was reached, not an allocation failure.
+pub fn read_demonstrations_csv_with_limit<R: Read>(
+    reader: R,
+    source: &str,
+    limit: SizeLimit,
+) -> Result<Dataset, FormatError> {
     let tracker = Rc::new(RefCell::new(LineTracker::default()));
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
@@ -408,6 +426,7 @@ pub fn read_demonstrations_csv<R: Read>(reader: R, source: &str) -> Result<Datas
         let mut current: Option<(i64, u64)> = None; // (episode id, next expected step)
         let mut terminal_pending: Option<u64> = None; // line of a terminal=1 row
         let mut record = csv::StringRecord::new();
+        let mut rows: usize = 0;
         loop {
             match rdr.read_record(&mut record) {
                 Ok(true) => {}
@@ -415,6 +434,18 @@ pub fn read_demonstrations_csv<R: Read>(reader: R, source: &str) -> Result<Datas
                 Err(e) => return Err(map_csv(e)),
             }
             let line = record.position().map_or(0, |p| physical(p.byte()));
+            rows += 1;
+            if rows.is_power_of_two() {
+                limit
+                    .check(
+                        || format!("{rows} rows of {} values", n + m + q),
+                        &[rows, n + m + q, 2],
+                        8,
+                    )
+                    .map_err(|e| {
+                        FormatError::new(loc(Some(line)), FormatErrorKind::Dataset, e.to_string())
+                    })?;
+            }
             let field_loc = |i: usize| Location {
                 source: source.to_string(),
                 line: Some(line),

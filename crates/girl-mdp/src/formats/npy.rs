@@ -8,6 +8,7 @@
 use std::io::{Read, Seek};
 
 use super::{FormatError, FormatErrorKind, Location, parse_npy};
+use crate::SizeLimit;
 
 /// Per-episode gradient contributions as read: `values[(i·d + p)·q + r]` is entry `(p, r)` of
 /// episode `i`'s contribution (C order), every value finite, `n, d, q ≥ 1`.
@@ -96,18 +97,44 @@ fn pickle_hint(bytes: &[u8], source: &str) -> Option<FormatError> {
 /// Errors ([`FormatError`] naming `source`): not a `.npy` (or a pickle), an unsupported dtype,
 /// a truncated body, a shape that is not 3-D or has a zero dimension, a NaN or infinite value
 /// (naming episode, parameter and feature).
-pub fn read_gradients_npy<R: Read>(
-    mut reader: R,
+///
+/// The input is read within the default [`SizeLimit`] ([`read_gradients_npy_with_limit`]).
+pub fn read_gradients_npy<R: Read>(reader: R, source: &str) -> Result<GradientArray, FormatError> {
+    read_gradients_npy_with_limit(reader, source, SizeLimit::default())
+}
+
+/// [`read_gradients_npy`] within `limit`: the file's bytes and the values decoded from them (as
+/// many bytes again for float64) must fit, so at most `limit / 2` bytes are read; a longer
+/// input is an error, not an allocation failure.
+pub fn read_gradients_npy_with_limit<R: Read>(
+    reader: R,
     source: &str,
+    limit: SizeLimit,
 ) -> Result<GradientArray, FormatError> {
+    let cap = limit.max_bytes / 2;
     let mut bytes = Vec::new();
-    reader.read_to_end(&mut bytes).map_err(|e| {
-        whole(
+    reader
+        .take(cap.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(|e| {
+            whole(
+                source,
+                FormatErrorKind::Syntax,
+                format!("could not be read: {e}"),
+            )
+        })?;
+    if bytes.len() as u64 > cap {
+        return Err(whole(
             source,
-            FormatErrorKind::Syntax,
-            format!("could not be read: {e}"),
-        )
-    })?;
+            FormatErrorKind::Dataset,
+            format!(
+                "the file is larger than {} and its values would exceed the memory limit of {} \
+                 (raise it with --max-memory)",
+                crate::format_bytes(cap),
+                crate::format_bytes(limit.max_bytes)
+            ),
+        ));
+    }
     if let Some(e) = pickle_hint(&bytes, source) {
         return Err(e);
     }
@@ -121,9 +148,22 @@ pub fn read_gradients_npy<R: Read>(
 ///
 /// Errors: not a zip archive, several arrays and none named `gradients`, and those of
 /// [`read_gradients_npy`].
+///
+/// The entry's declared size is checked against the default [`SizeLimit`] before it is read
+/// ([`read_gradients_npz_with_limit`]).
 pub fn read_gradients_npz<R: Read + Seek>(
     reader: R,
     source: &str,
+) -> Result<GradientArray, FormatError> {
+    read_gradients_npz_with_limit(reader, source, SizeLimit::default())
+}
+
+/// [`read_gradients_npz`] within `limit`: twice the entry's declared uncompressed size (its
+/// bytes and their decoded copy) must fit before anything is inflated.
+pub fn read_gradients_npz_with_limit<R: Read + Seek>(
+    reader: R,
+    source: &str,
+    limit: SizeLimit,
 ) -> Result<GradientArray, FormatError> {
     let mut archive = zip::ZipArchive::new(reader).map_err(|e| {
         whole(
@@ -157,10 +197,18 @@ pub fn read_gradients_npz<R: Read + Seek>(
     let entry = archive
         .by_name(&name)
         .map_err(|e| whole(&inner, FormatErrorKind::Syntax, e.to_string()))?;
-    let limit = entry.size().saturating_add(1);
+    // The raw bytes and their decoded copy (as large for float64), as for `.npy`.
+    limit
+        .check(
+            || format!("array '{array_name}' ({} bytes inflated)", entry.size()),
+            &[usize::try_from(entry.size()).unwrap_or(usize::MAX), 2],
+            1,
+        )
+        .map_err(|e| whole(&inner, FormatErrorKind::Dataset, e.to_string()))?;
+    let declared = entry.size().saturating_add(1);
     let mut bytes = Vec::new();
     entry
-        .take(limit)
+        .take(declared)
         .read_to_end(&mut bytes)
         .map_err(|e| whole(&inner, FormatErrorKind::Syntax, e.to_string()))?;
     if let Some(e) = pickle_hint(&bytes, &inner) {
