@@ -81,6 +81,173 @@ pub enum PolicySpec {
     },
 }
 
+/// `kind` of a policy file (the parse goes through the flat [`PolicyFile`] so that every error
+/// keeps its path: serde loses it inside internally tagged enums).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum PolicyKind {
+    Gaussian,
+    Gibbs,
+}
+
+/// `kind` of a basis in a policy file.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum BasisKind {
+    Diagonal,
+    Linear,
+    Polynomial,
+    Rbf,
+}
+
+/// A basis as parsed: every field of every kind, checked against the kind by `into_spec`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BasisFile {
+    kind: BasisKind,
+    #[serde(default)]
+    degree: Option<usize>,
+    #[serde(default)]
+    centers: Option<Vec<Vec<f64>>>,
+    #[serde(default)]
+    width: Option<f64>,
+}
+
+/// A policy file as parsed: every field of every kind, checked against the kind by
+/// `into_spec`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PolicyFile {
+    kind: PolicyKind,
+    basis: BasisFile,
+    #[serde(default)]
+    theta: Option<Vec<f64>>,
+    #[serde(default)]
+    covariance: Option<Vec<Vec<f64>>>,
+    #[serde(default)]
+    n_actions: Option<usize>,
+    #[serde(default)]
+    temperature: Option<f64>,
+    #[serde(default)]
+    reference: Option<usize>,
+    #[serde(default)]
+    log_likelihood: Option<f64>,
+}
+
+/// `Err` naming the first field of `present` that is set although `what` has no such field.
+fn no_field(what: &str, present: &[(&str, bool)]) -> Result<(), String> {
+    match present.iter().find(|(_, set)| *set) {
+        Some((name, _)) => Err(format!("{name}: {what} has no field `{name}`")),
+        None => Ok(()),
+    }
+}
+
+fn required<T>(value: Option<T>, path: &str, what: &str) -> Result<T, String> {
+    value.ok_or_else(|| format!("missing field `{path}` ({what})"))
+}
+
+impl BasisFile {
+    fn into_spec(self) -> Result<BasisSpec, String> {
+        let BasisFile {
+            kind,
+            degree,
+            centers,
+            width,
+        } = self;
+        Ok(match kind {
+            BasisKind::Diagonal | BasisKind::Linear => {
+                let name = if matches!(kind, BasisKind::Diagonal) {
+                    "a diagonal basis"
+                } else {
+                    "a linear basis"
+                };
+                no_field(
+                    name,
+                    &[
+                        ("basis.degree", degree.is_some()),
+                        ("basis.centers", centers.is_some()),
+                        ("basis.width", width.is_some()),
+                    ],
+                )?;
+                if matches!(kind, BasisKind::Diagonal) {
+                    BasisSpec::Diagonal
+                } else {
+                    BasisSpec::Linear
+                }
+            }
+            BasisKind::Polynomial => {
+                no_field(
+                    "a polynomial basis",
+                    &[
+                        ("basis.centers", centers.is_some()),
+                        ("basis.width", width.is_some()),
+                    ],
+                )?;
+                BasisSpec::Polynomial {
+                    degree: required(degree, "basis.degree", "a polynomial basis needs it")?,
+                }
+            }
+            BasisKind::Rbf => {
+                no_field("an rbf basis", &[("basis.degree", degree.is_some())])?;
+                BasisSpec::Rbf {
+                    centers: required(centers, "basis.centers", "an rbf basis needs it")?,
+                    width: required(width, "basis.width", "an rbf basis needs it")?,
+                }
+            }
+        })
+    }
+}
+
+impl PolicyFile {
+    fn into_spec(self) -> Result<PolicySpec, String> {
+        let basis = self.basis.into_spec()?;
+        Ok(match self.kind {
+            PolicyKind::Gaussian => {
+                no_field(
+                    "a gaussian policy",
+                    &[
+                        ("n_actions", self.n_actions.is_some()),
+                        ("temperature", self.temperature.is_some()),
+                        ("reference", self.reference.is_some()),
+                    ],
+                )?;
+                PolicySpec::Gaussian {
+                    basis,
+                    theta: self.theta,
+                    covariance: required(
+                        self.covariance,
+                        "covariance",
+                        "a gaussian policy needs its m x m covariance",
+                    )?,
+                    log_likelihood: self.log_likelihood,
+                }
+            }
+            PolicyKind::Gibbs => {
+                no_field(
+                    "a gibbs policy",
+                    &[("covariance", self.covariance.is_some())],
+                )?;
+                PolicySpec::Gibbs {
+                    basis,
+                    n_actions: required(
+                        self.n_actions,
+                        "n_actions",
+                        "a gibbs policy needs its number of actions",
+                    )?,
+                    temperature: required(
+                        self.temperature,
+                        "temperature",
+                        "a gibbs policy needs its temperature",
+                    )?,
+                    reference: self.reference,
+                    theta: self.theta,
+                    log_likelihood: self.log_likelihood,
+                }
+            }
+        })
+    }
+}
+
 /// Why a policy file cannot be turned into a policy.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -109,6 +276,26 @@ pub enum PolicyFileError {
         /// The cause.
         source: crate::PolicyError,
     },
+    /// The demonstrations do not fit the policy's action space (a Gibbs action that is not an
+    /// integer in `0..A`): an error of the demonstrations file, named first.
+    #[error("{demos_name}: {source} (the actions of the Gibbs policy in {policy_name})")]
+    Demonstrations {
+        /// The demonstrations' name.
+        demos_name: String,
+        /// The policy file's name.
+        policy_name: String,
+        /// The cause (boxed: the error stays small).
+        source: Box<crate::PolicyError>,
+    },
+    /// The policy cannot be evaluated on the demonstrations in f64: θ or the covariance is so
+    /// large (or small) that a log-density or a score is not finite.
+    #[error("{source_name}: {message}")]
+    Numerics {
+        /// File name.
+        source_name: String,
+        /// What, and where in the demonstrations.
+        message: String,
+    },
     /// The file asks for something this version does not support yet.
     #[error("{source_name}: {message}")]
     Unsupported {
@@ -121,19 +308,48 @@ pub enum PolicyFileError {
 
 impl PolicySpec {
     /// Parses a policy file's contents; `source_name` (usually the path) prefixes every message.
+    ///
+    /// A leading UTF-8 byte-order mark is skipped (as the CSV reader does). A value of the
+    /// wrong type or an unknown or missing field is reported with its path in the file and
+    /// serde's line and column, e.g. `theta[1]: invalid type: null, expected f64 at line 1
+    /// column 59`.
     pub fn from_json(text: &str, source_name: &str) -> Result<Self, PolicyFileError> {
-        serde_json::from_str(text).map_err(|e| PolicyFileError::Schema {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let schema = |message: String| PolicyFileError::Schema {
             source_name: source_name.to_string(),
-            message: e.to_string(),
-        })
+            message,
+        };
+        let mut de = serde_json::Deserializer::from_str(text);
+        let file: PolicyFile = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            schema(if path == "." || path.is_empty() {
+                inner.to_string()
+            } else {
+                format!("{path}: {inner}")
+            })
+        })?;
+        de.end().map_err(|e| schema(e.to_string()))?;
+        file.into_spec().map_err(schema)
     }
 
     /// [`from_json`](Self::from_json) from a reader (a file, a buffer).
-    pub fn from_reader<R: Read>(reader: R, source_name: &str) -> Result<Self, PolicyFileError> {
-        serde_json::from_reader(reader).map_err(|e| PolicyFileError::Schema {
+    pub fn from_reader<R: Read>(mut reader: R, source_name: &str) -> Result<Self, PolicyFileError> {
+        let schema = |message: String| PolicyFileError::Schema {
             source_name: source_name.to_string(),
-            message: e.to_string(),
-        })
+            message,
+        };
+        let mut bytes = Vec::new();
+        reader
+            .read_to_end(&mut bytes)
+            .map_err(|e| schema(format!("could not be read: {e}")))?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            schema(format!(
+                "not UTF-8 text (invalid byte at offset {})",
+                e.valid_up_to()
+            ))
+        })?;
+        Self::from_json(text, source_name)
     }
 
     /// The policy file's JSON text (pretty-printed), as `girl simulate` writes `policy.json`.
@@ -189,7 +405,45 @@ impl PolicySpec {
     /// Builds the policy for the demonstrations `data`, fitting θ by maximum likelihood when the
     /// file has none (Gaussian: least squares with the file's fixed covariance; Gibbs: penalized
     /// Newton with λ = 1e-2, docs/method.md §8). Dimensions are checked against the data.
+    ///
+    /// [`build_for`](Self::build_for) with the demonstrations named "the demonstrations" and
+    /// the default [`girl_mdp::SizeLimit`].
     pub fn build(&self, data: &Dataset, source_name: &str) -> Result<BuiltPolicy, PolicyFileError> {
+        self.build_for(
+            data,
+            source_name,
+            "the demonstrations",
+            girl_mdp::SizeLimit::default(),
+        )
+    }
+
+    /// [`build`](Self::build), naming the demonstrations `demos_name` in the errors that are
+    /// theirs ([`PolicyFileError::Demonstrations`]: a Gibbs action that is not an integer in
+    /// `0..A`) and sizing the maximum-likelihood fit's matrices against `limit`.
+    ///
+    /// After the build, the policy is evaluated on every step of `data`: a log-density or a
+    /// score `∇_θ log π_θ(a|s)` that is not finite means that θ or the covariance is too large
+    /// (or too small) for f64 arithmetic on these data, an error of the policy file
+    /// ([`PolicyFileError::Numerics`]), not of the demonstrations.
+    pub fn build_for(
+        &self,
+        data: &Dataset,
+        source_name: &str,
+        demos_name: &str,
+        limit: girl_mdp::SizeLimit,
+    ) -> Result<BuiltPolicy, PolicyFileError> {
+        let built = self.build_unchecked(data, source_name, demos_name, limit)?;
+        check_numerics(&built.policy, data, source_name)?;
+        Ok(built)
+    }
+
+    fn build_unchecked(
+        &self,
+        data: &Dataset,
+        source_name: &str,
+        demos_name: &str,
+        limit: girl_mdp::SizeLimit,
+    ) -> Result<BuiltPolicy, PolicyFileError> {
         let (n, m) = (data.state_dim(), data.action_dim());
         let dim_err = |message: String| PolicyFileError::Dimension {
             source_name: source_name.to_string(),
@@ -273,6 +527,9 @@ impl PolicySpec {
                         action_dim: m,
                     },
                 };
+                for (i, row) in covariance.iter().enumerate() {
+                    check_invertible_scale(row[i], &format!("covariance[{i}][{i}]"), source_name)?;
+                }
                 let flat: Vec<f64> = covariance.iter().flatten().copied().collect();
                 match theta {
                     Some(theta) => {
@@ -290,6 +547,7 @@ impl PolicySpec {
                         GaussianPolicy::new(mean.clone(), vec![0.0; mean.n_params()], flat.clone())
                             .map_err(policy_err)?;
                         let fit = GaussianMle::new(mean, CovarianceFit::Fixed(flat))
+                            .with_size_limit(limit)
                             .fit(data)
                             .map_err(policy_err)?;
                         let info = FitInfo {
@@ -319,15 +577,36 @@ impl PolicySpec {
                          demonstrations have {m}"
                     )));
                 }
+                check_invertible_scale(*temperature, "temperature", source_name)?;
                 let psi = state_basis(basis)?;
                 let reference = reference.unwrap_or(n_actions.saturating_sub(1));
                 let k = crate::StateBasis::dim(&psi);
-                let d = n_actions.saturating_sub(1) * k;
+                let d = n_actions.saturating_sub(1).saturating_mul(k);
+                if theta.is_none() {
+                    // The Newton fit holds d x d Hessians and d-vectors per action.
+                    limit
+                        .check(
+                            || format!("the maximum-likelihood fit of {d} Gibbs parameters"),
+                            &[d, d.saturating_add(*n_actions), 2],
+                            8,
+                        )
+                        .map_err(|e| dim_err(e.to_string()))?;
+                }
                 let given = theta.clone().unwrap_or_else(|| vec![0.0; d]);
                 check_theta(&given, d)?;
                 let template = GibbsPolicy::new(psi, *n_actions, reference, *temperature, given)
                     .map_err(policy_err)?;
-                template.check_dataset(data).map_err(policy_err)?;
+                template.check_dataset(data).map_err(|e| match e {
+                    crate::PolicyError::NonIntegralAction { .. }
+                    | crate::PolicyError::ActionOutOfRange { .. } => {
+                        PolicyFileError::Demonstrations {
+                            demos_name: demos_name.to_string(),
+                            policy_name: source_name.to_string(),
+                            source: Box::new(e),
+                        }
+                    }
+                    other => policy_err(other),
+                })?;
                 if theta.is_some() {
                     return Ok(BuiltPolicy {
                         spec: self.clone(),
@@ -349,6 +628,59 @@ impl PolicySpec {
             }
         }
     }
+}
+
+/// A positive scale the policy divides by (a covariance's diagonal entry, a temperature) must
+/// be a normal f64 whose inverse is normal too (about `1e-308 < c < 1e308` and a little
+/// inside): otherwise every score underflows to zero or overflows, and the estimated gradient
+/// would be meaningless. Non-positive values are left to the policy's own checks.
+fn check_invertible_scale(c: f64, path: &str, source_name: &str) -> Result<(), PolicyFileError> {
+    if c > 0.0 && !(c.is_normal() && (1.0 / c).is_normal()) {
+        return Err(PolicyFileError::Numerics {
+            source_name: source_name.to_string(),
+            message: format!(
+                "{path} = {c:?} is too large (or too small) for f64: the policy divides by it, \
+                 and 1/{c:?} = {:?} is not a normal number, so the scores would under- or \
+                 overflow (keep it between about 1e-307 and 1e307)",
+                1.0 / c
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Evaluates `policy` on every step of `data` (see [`PolicySpec::build_for`]).
+fn check_numerics(
+    policy: &LoadedPolicy,
+    data: &Dataset,
+    source_name: &str,
+) -> Result<(), PolicyFileError> {
+    let d = policy.n_params();
+    let mut score = vec![0.0; d];
+    let err = |message: String| PolicyFileError::Numerics {
+        source_name: source_name.to_string(),
+        message,
+    };
+    for (episode, e) in data.episodes().enumerate() {
+        for step in 0..e.len() {
+            let (s, a) = (e.state(step), e.action(step));
+            let log_density = policy.log_density(s, a);
+            policy.score(s, a, &mut score);
+            let bad_score = score.iter().position(|v| !v.is_finite());
+            if !log_density.is_finite() || bad_score.is_some() {
+                let what = match bad_score {
+                    Some(p) => format!("score component {p} is {}", score[p]),
+                    None => format!("log-density is {log_density}"),
+                };
+                return Err(err(format!(
+                    "the policy's {what} at episode {episode}, step {step} of the \
+                     demonstrations: theta or the covariance is too large (or too small) for \
+                     f64 arithmetic on these data"
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A policy built from a file: continuous (Gaussian) or discrete (Gibbs). It is itself a

@@ -211,7 +211,14 @@ fn jacobian<'py>(
     let payload = args.payload();
     let (data, built, est) = detached(py, move || {
         let data = payload.into_dataset()?;
-        let built = spec.build(&data, POLICY_SOURCE).map_err(value_error)?;
+        let built = spec
+            .build_for(
+                &data,
+                POLICY_SOURCE,
+                demos::SOURCE,
+                girl_mdp::SizeLimit::default(),
+            )
+            .map_err(value_error)?;
         let est =
             with_policy!(&built.policy, p => girl_gradient::estimate(estimator, &data, p, gamma))
                 .map_err(|e| value_error(format!("{}: {e}", demos::SOURCE)))?;
@@ -312,7 +319,14 @@ fn fit<'py>(
         let load = t_load.elapsed().as_secs_f64();
         let solver = solver_from_options(solver, selection, girl_mode, max_evals, &data, gamma)?;
         let t_policy = Instant::now();
-        let built = spec.build(&data, POLICY_SOURCE).map_err(value_error)?;
+        let built = spec
+            .build_for(
+                &data,
+                POLICY_SOURCE,
+                demos::SOURCE,
+                girl_mdp::SizeLimit::default(),
+            )
+            .map_err(value_error)?;
         let policy_fit = t_policy.elapsed().as_secs_f64();
         let mut solution =
             with_policy!(&built.policy, p => IrlProblem::new(&data, p, estimator, gamma)

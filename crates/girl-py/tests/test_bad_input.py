@@ -95,7 +95,10 @@ BAD_POLICIES = {
 def test_bad_policies_raise_value_error_with_the_commands_message(cli, tmp_path, case):
     policy, fragment = BAD_POLICIES[case]
     message = same_message_as_cli(cli, tmp_path, small_demos(), policy=policy)
-    assert fragment in message and message.startswith("policy: ")
+    # Actions a Gibbs policy cannot read are the demonstrations' fault, everything else the
+    # policy's.
+    blamed = "demonstrations: " if case == "gibbs_continuous_actions" else "policy: "
+    assert fragment in message and message.startswith(blamed)
 
 
 def test_too_few_episodes_for_a_baseline(cli, tmp_path):
