@@ -118,7 +118,7 @@ fn agent_from_demos(
     let (demos_path, policy_path) = (Path::new(demos), Path::new(policy));
     let loaded = load_demos(demos_path)?;
     let (gamma, _) = resolve_gamma(a.gamma, demos_path, &loaded)?;
-    let built = load_policy(policy_path, &loaded.data)?;
+    let built = load_policy(policy_path, &loaded.data, demos_path)?;
     let gradient_error = |source| CliError::Gradient {
         demos: demos.to_string(),
         source,

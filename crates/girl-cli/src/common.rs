@@ -2,15 +2,18 @@
 //! arguments, formatting numbers, printing.
 
 use std::fs::File;
-use std::io::{BufReader, Write};
+use std::io::{BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
 use faer::Mat;
 use girl_gradient::Estimator;
-use girl_mdp::Dataset;
-use girl_mdp::formats::{FormatError, read_demonstrations_csv, read_npz_demonstrations};
+use girl_mdp::formats::{
+    FormatError, read_demonstrations_csv_with_limit, read_npz_demonstrations_with_limit,
+};
+use girl_mdp::{Dataset, SizeLimit};
 use girl_policy::spec::{BuiltPolicy, PolicyFileError, PolicySpec};
 use serde::Serialize;
+use serde_json::json;
 
 /// Everything a subcommand can fail with. `Display` is the message the user sees after
 /// `error: `; the wrapped library error stays reachable through `source()`.
@@ -24,9 +27,16 @@ pub(crate) enum CliError {
         /// The cause.
         source: std::io::Error,
     },
-    /// Writing the output on stdout failed (a full disk, a closed pipe).
-    #[error("writing the output: {0}")]
+    /// Writing the output on stdout failed (a full disk, a closed pipe). A closed pipe
+    /// (`girl ... | head`) ends the command quietly with exit code 0 (see `main`).
+    #[error("writing the output on stdout: {0}")]
     Output(#[source] std::io::Error),
+    /// Standard output is closed (`>&-`): nothing could be printed.
+    #[error(
+        "standard output is closed (e.g. `>&-`): nothing could be printed; redirect it to a \
+         file or /dev/null instead"
+    )]
+    StdoutClosed,
     /// Malformed demonstrations (the message names file, line and column).
     #[error(transparent)]
     Demonstrations(#[from] FormatError),
@@ -150,19 +160,91 @@ pub(crate) fn format_seconds(s: f64) -> String {
     }
 }
 
-pub(crate) fn write_out(path: &Path, contents: &str) -> CliResult<()> {
-    std::fs::write(path, contents).map_err(|source| CliError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
-}
-
-/// Writes `text` on stdout in one piece; a failure is an error, not a panic.
+/// Writes `text` on stdout in one piece; a failure is an error, not a panic (`println!`
+/// panics on a full disk or a closed pipe: the commands never use it).
 pub(crate) fn print_out(text: &str) -> CliResult<()> {
     let mut out = std::io::stdout().lock();
     out.write_all(text.as_bytes())
         .and_then(|()| out.flush())
         .map_err(CliError::Output)
+}
+
+/// `value` as compact JSON and a newline on stdout.
+pub(crate) fn print_json_line<T: Serialize + ?Sized>(value: &T) -> CliResult<()> {
+    let mut text = serde_json::to_string(value)?;
+    text.push('\n');
+    print_out(&text)
+}
+
+/// Whether the process was started with its standard output closed (`>&-`). Rust's runtime
+/// reopens a closed descriptor 0–2 on `/dev/null` (read-write) before `main`, so writes would
+/// vanish silently; on Linux that descriptor is recognized through `/proc/self/fd/1` (a link
+/// to `/dev/null`) and `/proc/self/fdinfo/1` (opened `O_RDWR`, which a shell's `> /dev/null`
+/// never does). Elsewhere a closed stdout is not detected.
+pub(crate) fn stdout_was_closed() -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        let is_null = std::fs::read_link("/proc/self/fd/1")
+            .is_ok_and(|t| t == std::path::Path::new("/dev/null"));
+        if !is_null {
+            return false;
+        }
+        let Ok(info) = std::fs::read_to_string("/proc/self/fdinfo/1") else {
+            return false;
+        };
+        info.lines()
+            .find_map(|l| l.strip_prefix("flags:"))
+            .and_then(|f| u32::from_str_radix(f.trim(), 8).ok())
+            .is_some_and(|flags| flags & 0o3 == 0o2)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        false
+    }
+}
+
+/// A warning on stderr (`warning: …`); a failure to write it is ignored (`eprintln!` would
+/// panic on a full or closed stderr).
+pub(crate) fn warn(message: impl std::fmt::Display) {
+    let _ = writeln!(std::io::stderr(), "warning: {message}");
+}
+
+/// The memory limit of this run (`--max-memory`), set once by `main`.
+static SIZE_LIMIT: std::sync::OnceLock<SizeLimit> = std::sync::OnceLock::new();
+
+/// Sets the memory limit of this run (`main`, from `--max-memory`).
+pub(crate) fn set_size_limit(limit: SizeLimit) {
+    let _ = SIZE_LIMIT.set(limit);
+}
+
+/// The memory limit of this run: `--max-memory`, or [`girl_mdp::DEFAULT_MAX_BYTES`].
+pub(crate) fn size_limit() -> SizeLimit {
+    SIZE_LIMIT.get().copied().unwrap_or_default()
+}
+
+/// Parses `--max-memory`: a number of bytes with an optional binary suffix `K`, `M`, `G` or `T`
+/// (`KiB`…, case-insensitive; `4G` = 4·2³⁰ bytes).
+pub(crate) fn parse_bytes(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let lower = t.to_ascii_lowercase();
+    let stripped = lower
+        .strip_suffix("ib")
+        .or_else(|| lower.strip_suffix('b'))
+        .unwrap_or(&lower);
+    let (digits, shift) = match stripped.chars().last() {
+        Some('k') => (&stripped[..stripped.len() - 1], 10),
+        Some('m') => (&stripped[..stripped.len() - 1], 20),
+        Some('g') => (&stripped[..stripped.len() - 1], 30),
+        Some('t') => (&stripped[..stripped.len() - 1], 40),
+        _ => (stripped, 0),
+    };
+    let bad = || format!("expected a number of bytes such as 500M, 4G or 1048576, got '{t}'");
+    let value: f64 = digits.trim().parse().map_err(|_| bad())?;
+    let bytes = value * (1u64 << shift) as f64;
+    if !(value.is_finite() && value > 0.0 && bytes < u64::MAX as f64) {
+        return Err(bad());
+    }
+    Ok(bytes as u64)
 }
 
 /// `value` as pretty JSON and a newline on stdout.
@@ -179,27 +261,176 @@ pub(crate) struct Demonstrations {
     pub(crate) npz_gamma: Option<f64>,
 }
 
-/// Reads demonstrations, choosing the format by extension (`.npz`, otherwise CSV).
+/// FNV-1a, 64 bits (Fowler–Noll–Vo): `h ← (h ⊕ byte)·0x100000001b3` from `0xcbf29ce484222325`.
+/// The checksum `girl simulate` records in `meta.json` for `demos.csv` and that `girl fit`
+/// and `girl jacobian` compare: it detects a truncated, modified or mismatched file (it is not
+/// a cryptographic hash).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Fnv1a(u64);
+
+impl Default for Fnv1a {
+    fn default() -> Self {
+        Fnv1a(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv1a {
+    pub(crate) fn update(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+
+    /// The hash as 16 lowercase hex digits (as `meta.json` stores it).
+    pub(crate) fn hex(&self) -> String {
+        format!("{:016x}", self.0)
+    }
+}
+
+/// A reader that hashes and counts the bytes that pass through it.
+struct HashingReader<R> {
+    inner: R,
+    hash: std::rc::Rc<std::cell::Cell<(Fnv1a, u64)>>,
+}
+
+impl<R: Read> Read for HashingReader<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let k = self.inner.read(buf)?;
+        let (mut h, n) = self.hash.get();
+        h.update(&buf[..k]);
+        self.hash.set((h, n + k as u64));
+        Ok(k)
+    }
+}
+
+/// A byte-progress bar on stderr for reading `len` bytes of `what`; indicatif hides it when
+/// stderr is not a terminal.
+fn load_progress(len: u64, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{msg} {wide_bar} {bytes}/{total_bytes} ({bytes_per_sec}, {eta})",
+    ) {
+        bar.set_style(style);
+    }
+    bar.set_message(format!("reading {what}"));
+    bar
+}
+
+/// Reads demonstrations, choosing the format by extension (`.npz`, otherwise CSV), within the
+/// run's memory limit ([`size_limit`]), showing the bytes read on stderr when it is a terminal.
+/// When a `meta.json` next to a CSV file describes it (`girl simulate` records the file's rows,
+/// episodes, bytes and FNV-1a checksum), the file must match it: a truncated or modified
+/// `demos.csv`, or one from another run, is refused.
 pub(crate) fn load_demos(path: &Path) -> CliResult<Demonstrations> {
     let name = path.display().to_string();
-    let file = File::open(path).map_err(|source| CliError::Io {
+    let io_err = |source| CliError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let file = File::open(path).map_err(io_err)?;
+    let len = file.metadata().map(|m| m.len()).unwrap_or(0);
     let is_npz = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("npz"));
-    Ok(if is_npz {
-        let d = read_npz_demonstrations(BufReader::new(file), &name)?;
-        Demonstrations {
-            data: d.dataset,
-            npz_gamma: d.gamma,
-        }
+    let bar = load_progress(len, &name);
+    let limit = size_limit();
+    let result = if is_npz {
+        read_npz_demonstrations_with_limit(BufReader::new(bar.wrap_read(file)), &name, limit).map(
+            |d| {
+                (
+                    Demonstrations {
+                        data: d.dataset,
+                        npz_gamma: d.gamma,
+                    },
+                    None,
+                )
+            },
+        )
     } else {
-        Demonstrations {
-            data: read_demonstrations_csv(BufReader::new(file), &name)?,
-            npz_gamma: None,
-        }
+        let hash = std::rc::Rc::new(std::cell::Cell::new((Fnv1a::default(), 0u64)));
+        let reader = HashingReader {
+            inner: bar.wrap_read(file),
+            hash: std::rc::Rc::clone(&hash),
+        };
+        read_demonstrations_csv_with_limit(BufReader::new(reader), &name, limit).map(|data| {
+            (
+                Demonstrations {
+                    data,
+                    npz_gamma: None,
+                },
+                Some(hash.get()),
+            )
+        })
+    };
+    bar.finish_and_clear();
+    let (demos, hash) = result?;
+    if let Some((hash, bytes)) = hash {
+        check_against_meta(path, &demos.data, hash, bytes)?;
+    }
+    Ok(demos)
+}
+
+/// The `meta.json` next to `demos`, parsed, if that file exists.
+fn read_meta(demos: &Path) -> CliResult<Option<(PathBuf, serde_json::Value)>> {
+    let path = demos
+        .parent()
+        .unwrap_or_else(|| Path::new("."))
+        .join("meta.json");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => return Err(CliError::Io { path, source }),
+    };
+    let meta =
+        serde_json::from_str(text.trim_start_matches('\u{feff}')).map_err(|e| CliError::Meta {
+            path: path.clone(),
+            message: format!("not valid JSON: {e}"),
+        })?;
+    Ok(Some((path, meta)))
+}
+
+/// When the `meta.json` next to `demos` has a `"demos"` record for this file (written by
+/// `girl simulate`), checks that the file has the recorded rows, episodes, bytes and checksum.
+fn check_against_meta(demos: &Path, data: &Dataset, hash: Fnv1a, bytes: u64) -> CliResult<()> {
+    let Some((meta_path, meta)) = read_meta(demos)? else {
+        return Ok(());
+    };
+    let Some(record) = meta.get("demos") else {
+        return Ok(());
+    };
+    let file_name = demos.file_name().and_then(|f| f.to_str());
+    if record.get("file").and_then(|f| f.as_str()) != file_name {
+        return Ok(());
+    }
+    let found = json!({
+        "rows": data.total_steps(),
+        "episodes": data.n_episodes(),
+        "bytes": bytes,
+        "fnv1a64": hash.hex(),
+    });
+    let mismatched: Vec<String> = ["rows", "episodes", "bytes", "fnv1a64"]
+        .iter()
+        .filter(|k| record.get(**k) != found.get(**k))
+        .map(|k| {
+            format!(
+                "{k}: meta.json says {}, the file has {}",
+                record.get(*k).unwrap_or(&serde_json::Value::Null),
+                found[*k]
+            )
+        })
+        .collect();
+    if mismatched.is_empty() {
+        return Ok(());
+    }
+    Err(CliError::Meta {
+        path: meta_path,
+        message: format!(
+            "{} does not match the set girl simulate wrote ({}): the file was cut short, \
+             modified or comes from another run. Re-run girl simulate, or delete the \
+             \"demos\" entry of meta.json to use the file as it is",
+            demos.display(),
+            mismatched.join("; ")
+        ),
     })
 }
 
@@ -227,19 +458,9 @@ impl GammaSource {
 
 /// `gamma` in the `meta.json` next to `demos`, if that file exists and has one.
 fn meta_gamma(demos: &Path) -> CliResult<Option<f64>> {
-    let path = demos
-        .parent()
-        .unwrap_or_else(|| Path::new("."))
-        .join("meta.json");
-    let text = match std::fs::read_to_string(&path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(source) => return Err(CliError::Io { path, source }),
+    let Some((path, meta)) = read_meta(demos)? else {
+        return Ok(None);
     };
-    let meta: serde_json::Value = serde_json::from_str(&text).map_err(|e| CliError::Meta {
-        path: path.clone(),
-        message: format!("not valid JSON: {e}"),
-    })?;
     match meta.get("gamma") {
         None | Some(serde_json::Value::Null) => Ok(None),
         Some(v) => match v.as_f64() {
@@ -280,11 +501,11 @@ pub(crate) fn resolve_gamma(
             if let Some((s, source)) = stored
                 && s != g
             {
-                eprintln!(
-                    "warning: --gamma {g} differs from the discount stored with the \
+                warn(format_args!(
+                    "--gamma {g} differs from the discount stored with the \
                      demonstrations ({s}, {}); using --gamma",
                     source.describe().trim_start_matches("from ")
-                );
+                ));
             }
             Ok((g, GammaSource::Flag))
         }
@@ -304,9 +525,16 @@ pub(crate) fn load_policy_spec(path: &Path) -> CliResult<PolicySpec> {
     Ok(PolicySpec::from_reader(BufReader::new(file), &name)?)
 }
 
-pub(crate) fn load_policy(path: &Path, data: &Dataset) -> CliResult<BuiltPolicy> {
+/// The policy file at `path` built for `data` (read from `demos`), fitting θ when the file has
+/// none, within the run's memory limit; errors of the demonstrations name `demos`.
+pub(crate) fn load_policy(path: &Path, data: &Dataset, demos: &Path) -> CliResult<BuiltPolicy> {
     let spec = load_policy_spec(path)?;
-    Ok(spec.build(data, &path.display().to_string())?)
+    Ok(spec.build_for(
+        data,
+        &path.display().to_string(),
+        &demos.display().to_string(),
+        size_limit(),
+    )?)
 }
 
 pub(crate) fn parse_estimator(text: &str) -> CliResult<Estimator> {

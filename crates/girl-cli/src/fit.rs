@@ -245,7 +245,8 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
     spinner.enable_steady_tick(std::time::Duration::from_millis(120));
     spinner.set_message("loading demonstrations");
     let t_load = Instant::now();
-    let demos = load_demos(demos_path)?;
+    // load_demos draws its own byte-progress bar: the spinner waits meanwhile.
+    let demos = spinner.suspend(|| load_demos(demos_path))?;
     let load = t_load.elapsed().as_secs_f64();
     let (gamma, gamma_source) = resolve_gamma(a.gamma, demos_path, &demos)?;
     let data = &demos.data;
@@ -253,7 +254,7 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
 
     spinner.set_message("building the policy");
     let t_policy = Instant::now();
-    let built = load_policy(policy_path, data)?;
+    let built = load_policy(policy_path, data, demos_path)?;
     let policy_fit = t_policy.elapsed().as_secs_f64();
 
     spinner.set_message("solving");

@@ -51,14 +51,14 @@ pub(crate) fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
     let demos = load_demos(&a.demos)?;
     let (gamma, gamma_source) = resolve_gamma(a.gamma, &a.demos, &demos)?;
     let data = &demos.data;
-    let built = load_policy(&a.policy, data)?;
+    let built = load_policy(&a.policy, data, &a.demos)?;
     let est = with_policy!(&built.policy, p => girl_gradient::estimate(estimator, data, p, gamma))
         .map_err(|source| CliError::Gradient {
             demos: a.demos.display().to_string(),
             source,
         })?;
     for w in &est.warnings {
-        eprintln!("warning: {w}");
+        crate::common::warn(w);
     }
     if a.json {
         return print_json(&JacobianRecord {

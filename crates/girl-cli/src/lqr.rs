@@ -6,7 +6,9 @@ use girl_envs::{Horizon, InitialState, Lqr};
 use girl_policy::{GaussianPolicy, MeanModel};
 use serde_json::json;
 
-use crate::common::{CliResult, check_gamma, check_simplex, format_row, matrix_rows};
+use crate::common::{
+    CliResult, check_gamma, check_simplex, format_row, matrix_rows, print_json_line, print_out,
+};
 
 /// Which reward features (objectives) the LQR has (docs/method.md §2.1).
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -131,16 +133,84 @@ pub(crate) struct LqrExpertArgs {
     pub(crate) json: bool,
 }
 
+/// `--dim` is at least 1 (checked before anything that counts entries against it).
+pub(crate) fn check_dim(dim: usize) -> CliResult<()> {
+    if dim == 0 {
+        return Err("--dim must be at least 1, got 0".into());
+    }
+    Ok(())
+}
+
+impl LqrSettings {
+    /// Checks each option on its own, naming it: `--dim ≥ 1`, `--gamma` in `(0, 1]`, `--std`
+    /// positive with a representable variance `std²`, `--s0` finite and small enough that the
+    /// reward features `−(sᵀQ_i s + aᵀR_i a)` of the first state do not overflow.
+    pub(crate) fn check(&self) -> CliResult<()> {
+        check_dim(self.dim)?;
+        check_gamma(self.gamma)?;
+        check_std(self.std)?;
+        check_initial_scale("--s0", self.s0, self.dim)
+    }
+}
+
+/// `--std` > 0 with `std²` a normal positive number (about `1.5e-154 < std < 1.3e154`): the
+/// covariance `std² I` must be positive definite and finite.
+pub(crate) fn check_std(std: f64) -> CliResult<()> {
+    if !(std > 0.0 && std.is_finite()) {
+        return Err(
+            format!("--std must be a positive, finite standard deviation, got {std:?}").into(),
+        );
+    }
+    if !(std * std).is_normal() {
+        return Err(format!(
+            "--std {std:?} is out of range: the variance std² = {:e} is not a positive finite \
+             number (keep std between about 1e-150 and 1e150)",
+            std * std
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// An initial-state scale (`--s0`, `--s0-uniform`) is finite and small enough that the first
+/// step's features, at most `(n·|s0|)²` in magnitude for cost matrices with entries in `[-1, 1]`,
+/// stay finite with a margin of 2⁴ for the growth along an episode.
+pub(crate) fn check_initial_scale(flag: &str, value: f64, dim: usize) -> CliResult<()> {
+    if !value.is_finite() {
+        return Err(format!("{flag} must be finite, got {value:?}").into());
+    }
+    let bound = (value.abs() * dim as f64).powi(2) * 16.0;
+    if !bound.is_finite() {
+        return Err(format!(
+            "{flag} {value:?} is too large: the reward features −(sᵀQs + aᵀRa) would overflow f64 \
+             (keep |{}| below about {:.0e} at --dim {dim})",
+            flag.trim_start_matches('-'),
+            1e153 / dim as f64
+        )
+        .into());
+    }
+    Ok(())
+}
+
 pub(crate) fn build_lqr(
     s: &LqrSettings,
     objectives: Objectives,
     horizon: usize,
     initial: InitialState,
 ) -> CliResult<Lqr> {
-    check_gamma(s.gamma)?;
-    if s.dim == 0 {
-        return Err("--dim must be at least 1".into());
-    }
+    s.check()?;
+    // The LQR holds its q cost matrices Q_i (n x n) and R_i (m x m), twice (as given and in the
+    // cache the features are computed from), plus a few n x n work matrices: refuse a --dim
+    // whose matrices would not fit before any is allocated.
+    let q = objectives.count(s.dim);
+    let n = s.dim;
+    crate::common::size_limit()
+        .check(
+            || format!("--dim {n} ({q} objectives, each with two {n}x{n} cost matrices)"),
+            &[q.saturating_mul(4).saturating_add(8), n, n],
+            8,
+        )
+        .map_err(|e| e.to_string())?;
     let mut builder = Lqr::builder(s.dim)
         .gamma(s.gamma)
         .horizon(horizon)
@@ -169,6 +239,7 @@ pub(crate) fn parse_horizon(text: &str) -> CliResult<Horizon> {
 }
 
 pub(crate) fn lqr_exact(a: &LqrExactArgs) -> CliResult<()> {
+    a.lqr.check()?;
     let horizon = parse_horizon(&a.horizon)?;
     if a.gains.len() != a.lqr.dim {
         return Err(format!(
@@ -202,21 +273,21 @@ pub(crate) fn lqr_exact(a: &LqrExactArgs) -> CliResult<()> {
         .exact_jacobian(&policy, horizon)
         .map_err(|e| e.to_string())?;
     if a.json {
-        println!(
-            "{}",
-            json!({"values": values, "jacobian": matrix_rows(&jac)})
-        );
-    } else {
-        println!("values J_1..J_q:\n{}", format_row(&values));
-        println!("jacobian (rows = parameters k_j, columns = objectives):");
-        for row in matrix_rows(&jac) {
-            println!("{}", format_row(&row));
-        }
+        return print_json_line(&json!({"values": values, "jacobian": matrix_rows(&jac)}));
     }
-    Ok(())
+    let mut o = format!(
+        "values J_1..J_q:\n{}\njacobian (rows = parameters k_j, columns = objectives):\n",
+        format_row(&values)
+    );
+    for row in matrix_rows(&jac) {
+        o.push_str(&format_row(&row));
+        o.push('\n');
+    }
+    print_out(&o)
 }
 
 pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
+    check_dim(a.dim)?;
     let objectives = Objectives::resolve(a.objectives, a.dim, a.weights.len());
     objectives.check_weights(&a.weights, a.dim)?;
     let lqr_options = LqrSettings {
@@ -238,9 +309,8 @@ pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
     let k = lqr.optimal_gain(&a.weights).map_err(|e| e.to_string())?;
     let gains: Vec<f64> = (0..a.dim).map(|j| k[(j, j)]).collect();
     if a.json {
-        println!("{}", json!({ "gains": gains }));
+        print_json_line(&json!({ "gains": gains }))
     } else {
-        println!("gains k_1..k_n:\n{}", format_row(&gains));
+        print_out(&format!("gains k_1..k_n:\n{}\n", format_row(&gains)))
     }
-    Ok(())
 }

@@ -3,6 +3,7 @@
 //! Run `girl --help`; the file formats are in `docs/formats.md`. Each subcommand lives in its own
 //! module; this file only parses the command line and reports errors.
 
+use std::io::Write as _;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -20,10 +21,33 @@ use lqr::LqrCommand;
 use mountain_car::MountainCarCommand;
 use simulate::SimulateCommand;
 
+/// The exit statuses, shown by `girl --help` (and in docs/formats.md).
+const AFTER_HELP: &str = "\
+Exit status:
+  0  success (also when the reader of stdout stops early, e.g. `girl ... | head`)
+  1  bad input or a failed computation: a file that cannot be read or is malformed, an
+     argument outside its domain (e.g. --std -1), a size over --max-memory, a failed
+     estimation or solve, or output that cannot be written (a full disk, stdout closed)
+  2  usage error: an unknown subcommand or option, a missing required option, or a value
+     that does not parse (e.g. --dim two)
+
+File formats and what every reader guarantees: docs/formats.md.";
+
 /// Gradient inverse reinforcement learning (Pirotta & Restelli, AAAI 2016).
 #[derive(Parser, Debug)]
-#[command(name = "girl", version, about, long_about = None)]
+#[command(name = "girl", version, about, long_about = None, after_help = AFTER_HELP)]
 struct Cli {
+    /// Memory limit for inputs and generated data, in bytes with an optional suffix K, M, G or T
+    /// (binary: 4G = 4 GiB): an input or a simulation whose declared size is larger is refused
+    /// before anything is allocated.
+    #[arg(
+        long,
+        global = true,
+        value_name = "BYTES",
+        value_parser = common::parse_bytes,
+        default_value = "4G"
+    )]
+    max_memory: u64,
     #[command(subcommand)]
     command: Command,
 }
@@ -56,7 +80,28 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
-    let result = match &cli.command {
+    common::set_size_limit(girl_mdp::SizeLimit::new(cli.max_memory));
+    let result = if common::stdout_was_closed() {
+        Err(common::CliError::StdoutClosed)
+    } else {
+        run(&cli.command)
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        // The reader of stdout went away (`| head`): stop quietly, as a filter does.
+        Err(common::CliError::Output(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+            ExitCode::SUCCESS
+        }
+        Err(msg) => {
+            // eprintln! would panic if stderr cannot be written.
+            let _ = writeln!(std::io::stderr(), "error: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(command: &Command) -> common::CliResult<()> {
+    match command {
         Command::Simulate(SimulateCommand::Lqr(a)) => simulate::simulate_lqr(a),
         Command::Lqr(LqrCommand::Exact(a)) => lqr::lqr_exact(a),
         Command::Lqr(LqrCommand::Expert(a)) => lqr::lqr_expert(a),
@@ -66,13 +111,6 @@ fn main() -> ExitCode {
         Command::MountainCar(MountainCarCommand::Replay(a)) => mountain_car::replay_command(a),
         Command::Simulate(SimulateCommand::MountainCar(a)) => {
             mountain_car::simulate_mountain_car(a)
-        }
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(msg) => {
-            eprintln!("error: {msg}");
-            ExitCode::FAILURE
         }
     }
 }

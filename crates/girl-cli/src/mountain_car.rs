@@ -1,13 +1,13 @@
 //! `girl mountain-car replay` and `girl simulate mountain-car`.
 
-use std::fs::File;
+use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
-use girl_mdp::formats::write_demonstrations_csv;
 use serde_json::json;
 
-use crate::common::{CliResult, write_out};
+use crate::common::{CliResult, print_json_line, print_out, size_limit};
+use crate::simulate::{progress_spinner, write_simulation};
 
 #[derive(Subcommand, Debug)]
 pub(crate) enum MountainCarCommand {
@@ -56,37 +56,48 @@ pub(crate) fn replay_command(a: &ReplayArgs) -> CliResult<()> {
     let (positions, velocities, terminated_at) =
         girl_envs::mountain_car::replay((p, v), &a.actions).map_err(|e| e.to_string())?;
     if a.json {
-        println!(
-            "{}",
-            json!({"position": positions, "velocity": velocities, "terminated_at": terminated_at})
+        return print_json_line(
+            &json!({"position": positions, "velocity": velocities, "terminated_at": terminated_at}),
         );
-    } else {
-        println!("{:>6} {:>22} {:>22}", "step", "position", "velocity");
-        for (k, (p, v)) in positions.iter().zip(&velocities).enumerate() {
-            println!("{k:>6} {p:>22.17} {v:>22.17}");
-        }
-        match terminated_at {
-            Some(k) => println!("goal reached after action {k}"),
-            None => println!("goal not reached"),
-        }
     }
-    Ok(())
+    let mut o = format!("{:>6} {:>22} {:>22}\n", "step", "position", "velocity");
+    for (k, (p, v)) in positions.iter().zip(&velocities).enumerate() {
+        let _ = writeln!(o, "{k:>6} {p:>22.17} {v:>22.17}");
+    }
+    match terminated_at {
+        Some(k) => {
+            let _ = writeln!(o, "goal reached after action {k}");
+        }
+        None => o.push_str("goal not reached\n"),
+    }
+    print_out(&o)
 }
 
 pub(crate) fn simulate_mountain_car(a: &SimulateMountainCarArgs) -> CliResult<()> {
-    use girl_envs::mountain_car::{MountainCar, MountainCarExpert};
+    use girl_envs::mountain_car::{MAX_EPISODE_STEPS, MountainCar, MountainCarExpert};
     if a.episodes == 0 {
         return Err("--episodes must be at least 1".into());
     }
     let car = MountainCar::paper();
-    let data = car
-        .simulate(&MountainCarExpert::paper(), a.episodes, a.seed)
+    // Episodes end at the goal or after MAX_EPISODE_STEPS: refuse what could not fit at the
+    // worst case (2 state values, 1 action, 49 features per step) before simulating.
+    let per_step = 2 + 1 + girl_mdp::Environment::feature_dim(&car);
+    size_limit()
+        .check(
+            || {
+                format!(
+                    "--episodes {} (up to {MAX_EPISODE_STEPS} steps of {per_step} values each)",
+                    a.episodes
+                )
+            },
+            &[a.episodes, MAX_EPISODE_STEPS, per_step],
+            8,
+        )
         .map_err(|e| e.to_string())?;
-    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
-    let demos = a.out.join("demos.csv");
-    let file = File::create(&demos).map_err(|e| format!("{}: {e}", demos.display()))?;
-    write_demonstrations_csv(&data, std::io::BufWriter::new(file))
-        .map_err(|e| format!("{}: {e}", demos.display()))?;
+    let spinner = progress_spinner(format!("simulating {} episodes", a.episodes));
+    let data = car.simulate(&MountainCarExpert::paper(), a.episodes, a.seed);
+    spinner.finish_and_clear();
+    let data = data.map_err(|e| e.to_string())?;
     // The paper's expert model (docs/method.md §8), to be fitted by maximum likelihood.
     let policy = json!({
         "kind": "gibbs",
@@ -94,10 +105,6 @@ pub(crate) fn simulate_mountain_car(a: &SimulateMountainCarArgs) -> CliResult<()
         "n_actions": 3,
         "temperature": 1.0,
     });
-    write_out(
-        &a.out.join("policy.json"),
-        &serde_json::to_string_pretty(&policy).map_err(|e| e.to_string())?,
-    )?;
     let meta = json!({
         "environment": "mountain-car",
         "episodes": a.episodes,
@@ -107,25 +114,23 @@ pub(crate) fn simulate_mountain_car(a: &SimulateMountainCarArgs) -> CliResult<()
         "features": "7x7 Gaussian RBFs, position-major (docs/method.md §8)",
         "version": env!("CARGO_PKG_VERSION"),
     });
-    write_out(
-        &a.out.join("meta.json"),
-        &serde_json::to_string_pretty(&meta).map_err(|e| e.to_string())?,
+    write_simulation(
+        &a.out,
+        &data,
+        &serde_json::to_string_pretty(&policy).map_err(|e| e.to_string())?,
+        meta,
     )?;
     let terminal = data.terminal().iter().filter(|t| **t).count();
     if a.json {
-        println!(
-            "{}",
-            json!({"out": a.out, "episodes": a.episodes, "steps": data.total_steps(),
-                   "terminal_episodes": terminal})
-        );
+        print_json_line(&json!({"out": a.out, "episodes": a.episodes,
+                                "steps": data.total_steps(), "terminal_episodes": terminal}))
     } else {
-        println!(
-            "wrote {} episodes ({} steps, {} reached the goal) to {}/{{demos.csv, policy.json, meta.json}}",
+        print_out(&format!(
+            "wrote {} episodes ({} steps, {} reached the goal) to {}/{{demos.csv, policy.json, meta.json}}\n",
             a.episodes,
             data.total_steps(),
             terminal,
             a.out.display()
-        );
+        ))
     }
-    Ok(())
 }

@@ -576,7 +576,24 @@ fn gibbs_policies_fit_and_reject_non_integral_actions() {
             "--gamma",
             "0.9",
         ]),
-        &["g.json", "episode 0, step 1"],
+        &["bad.csv", "episode 0, step 1", "not an integer", "g.json"],
+    );
+    // The demonstrations are blamed for actions the policy cannot read, not the policy file.
+    let o = girl(&[
+        "jacobian",
+        "--demos",
+        &bad,
+        "--policy",
+        &policy,
+        "--estimator",
+        "gb",
+        "--gamma",
+        "0.9",
+    ]);
+    assert!(
+        stderr(&o).starts_with(&format!("error: {bad}: ")),
+        "{}",
+        stderr(&o)
     );
 }
 
