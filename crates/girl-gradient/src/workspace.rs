@@ -616,8 +616,14 @@ impl Workspace {
         if estimator == Estimator::Enac {
             return enac_estimate(&ctx, plan, &mut b, options.full_covariance);
         }
-        contributions(&ctx, plan, &mut b, estimator)?;
-        let estimate = summarize_contributions(&ctx, plan, &mut b, estimator)?;
+        let estimate = if estimator == Estimator::GpomdpBaseline {
+            // The baseline correction and the statistics in one pass (docs/method.md §3.7).
+            gpomdp_baseline_contributions(&ctx, plan, &mut b, true)?;
+            gb_summary(&ctx, &b)?
+        } else {
+            contributions(&ctx, plan, &mut b, estimator)?;
+            summarize_contributions(&ctx, plan, &mut b, estimator)?
+        };
         let covariance = match options.full_covariance {
             Some(how) if dims.n >= 2 => Some(samples_of(&b, dims)?.covariance(how)?),
             _ => None,
@@ -673,7 +679,7 @@ where
         Estimator::Reinforce => reinforce_contributions(ctx, plan, b),
         Estimator::ReinforceBaseline => reinforce_baseline(ctx, plan, b, true)?,
         Estimator::Gpomdp => gpomdp_contributions(ctx, plan, b),
-        Estimator::GpomdpBaseline => gpomdp_baseline_contributions(ctx, plan, b)?,
+        Estimator::GpomdpBaseline => gpomdp_baseline_contributions(ctx, plan, b, false)?,
         Estimator::Enac => return Err(GradientError::NoGradientSamples(estimator)),
     }
     Ok(())
@@ -952,14 +958,148 @@ fn gb_block(t_max: usize, width: usize) -> usize {
     (CHUNK_VALUES / (t_max * width).max(1)).clamp(32, EPISODES_PER_CHUNK)
 }
 
-/// GB fast path, as small matrix products. Per time step `t` a `2d × (q+1)` block
-/// (column-major) `block_t = Σ_i [S_t ; S_t²] [γᵗφ_t ; 1]ᵀ` holds, column `r < q`,
-/// `[X_t[·,r] ; Y_t[·,r]]` with `X_t = Σ_i S_t ⊗ γᵗφ_t` and `Y_t = Σ_i S_t² ⊗ γᵗφ_t`
-/// (componentwise squares), and, column `q`, `[W_t ; Z_t]` with `W_t = Σ_i S_t`,
-/// `Z_t = Σ_i S_t²`. Within a chunk, blocks of episodes are buffered, then
-/// `block_t += U_t V_tᵀ` by one faer product per `t` (`U_t`: `2d × episodes`, `V_t`:
-/// `(q+1) × episodes`, zero columns for episodes shorter than `t + 1`). Finally
-/// `ĝ_{p,r} = (1/N) Σ_t (X_t − (Y_t / Z_t) W_t)_{p,r}`.
+/// Length of one chunk's partial sums in GB's traversal: `T_max` blocks of `wu × (q+1)`
+/// (`wu = 2d` on the fast path, `d` with `KEEP`), then with `KEEP` the `T_max × d` sums
+/// `W_t` and the `d × q` sum `Σ_i X_i`.
+fn gb_partial_len<const KEEP: bool>(dims: Dims, t_max: usize) -> usize {
+    let Dims { d, q, .. } = dims;
+    if KEEP {
+        t_max * d * (q + 1) + t_max * d + d * q
+    } else {
+        t_max * 2 * d * (q + 1)
+    }
+}
+
+/// GB's traversal of one chunk of episodes, shared by the fast path (`KEEP = false`) and
+/// [`Workspace::estimate`] (`KEEP = true`); the two differ only in what is kept of the
+/// running scores `S_t`.
+///
+/// Blocks of episodes buffer, per step `t`, a left column `u` and the right column
+/// `v = [γᵗφ_t ; 1]` (zero columns for episodes shorter than `t + 1`); then one faer product
+/// per `t` adds `U_t V_tᵀ` to the chunk's block `t` (column-major `wu × (q+1)`).
+/// - Fast path: `u = [S_t ; S_t²]` (`wu = 2d`): block `t` is `[X_t ; Y_t]` in its first `q`
+///   columns (`X_t = Σ_i S_t ⊗ γᵗφ_t`, `Y_t = Σ_i S_t² ⊗ γᵗφ_t`, componentwise squares) and
+///   `[W_t ; Z_t]` in the last (`W_t = Σ_i S_t`, `Z_t = Σ_i S_t²`).
+/// - `KEEP`: `u = S_t²` (`wu = d`): block `t` is `[Y_t | Z_t]`. The running scores go to
+///   `scores` as `[p][episode in chunk][t]` (`p` strides of `EPISODES_PER_CHUNK · T_max`,
+///   zero beyond an episode's end), `W_t` to the `T_max × d` values after the blocks, each
+///   episode's `X_i = Σ_t S_t (γᵗφ_t)ᵀ` (one `d × T_i × q` product) to `contrib[i]`
+///   (row-major `d × q`) and `Σ_i X_i` to the last `d·q` values of `partial`.
+fn gb_traverse<const KEEP: bool, P, W>(
+    ctx: &Ctx<'_, P, W>,
+    s: &mut Scratch,
+    episodes: Range<usize>,
+    partial: &mut [f64],
+    contrib: &mut [f64],
+    scores: &mut [f64],
+) where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { d, q, .. } = ctx.dims;
+    let dq = d * q;
+    let t_max = ctx.gamma_pow.len();
+    let (wu, wv) = (if KEEP { d } else { 2 * d }, q + 1);
+    let block = wu * wv;
+    let per_block = gb_block(t_max, wu + wv);
+    let stride_p = EPISODES_PER_CHUNK * t_max;
+    let (blocks, rest) = partial.split_at_mut(t_max * block);
+    let (w_sums, x_sum) = rest.split_at_mut(if KEEP { t_max * d } else { 0 });
+    s.size(d, q);
+    let lhs = sized(&mut s.lhs, t_max * per_block * wu);
+    let rhs = sized(&mut s.rhs, t_max * per_block * wv);
+    let running = &mut s.running[..d];
+    for first in episodes.clone().step_by(per_block) {
+        let len = per_block.min(episodes.end - first);
+        for e in 0..len {
+            let k = first - episodes.start + e;
+            let ep = ctx.data.episode(first + e);
+            running.fill(0.0);
+            for (t, &w) in ctx.gamma_pow.iter().enumerate() {
+                let at = t * per_block + e;
+                let u = &mut lhs[at * wu..(at + 1) * wu];
+                let v = &mut rhs[at * wv..(at + 1) * wv];
+                if t >= ep.len() {
+                    u.fill(0.0);
+                    v.fill(0.0);
+                    if KEEP {
+                        let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
+                        kept.take(d).for_each(|x| *x = 0.0);
+                    }
+                    continue;
+                }
+                let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+                if KEEP {
+                    for ((x, us2), &g) in running.iter_mut().zip(u.iter_mut()).zip(&s.score) {
+                        *x += g;
+                        *us2 = *x * *x;
+                    }
+                    for (wt, &x) in w_sums[t * d..(t + 1) * d].iter_mut().zip(&*running) {
+                        *wt += x;
+                    }
+                    // S_{t,p} for p = 0..d, `stride_p` apart.
+                    let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
+                    for (slot, &x) in kept.zip(&*running) {
+                        *slot = x;
+                    }
+                } else {
+                    let (u_s, u_s2) = u.split_at_mut(d);
+                    let per_component = running.iter_mut().zip(u_s).zip(u_s2);
+                    for (((x, us), us2), &g) in per_component.zip(&s.score) {
+                        *x += g;
+                        *us = *x;
+                        *us2 = *x * *x;
+                    }
+                }
+                for (c, &f) in v.iter_mut().zip(phi) {
+                    *c = w * f;
+                }
+                v[q] = 1.0;
+            }
+        }
+        for t in 0..t_max {
+            add_products(
+                &mut blocks[t * block..(t + 1) * block],
+                &lhs[t * per_block * wu..(t + 1) * per_block * wu],
+                &rhs[t * per_block * wv..(t + 1) * per_block * wv],
+                wu,
+                wv,
+                len,
+            );
+        }
+        if !KEEP {
+            continue;
+        }
+        for e in 0..len {
+            let k = first - episodes.start + e;
+            let steps = ctx.data.episode(first + e).len();
+            let c_i = &mut contrib[k * dq..(k + 1) * dq];
+            if steps == 0 {
+                c_i.fill(0.0);
+                continue;
+            }
+            let s_i =
+                MatRef::from_row_major_slice_with_stride(&scores[k * t_max..], d, steps, stride_p);
+            let f_i =
+                MatRef::from_row_major_slice_with_stride(&rhs[e * wv..], steps, q, per_block * wv);
+            matmul(
+                MatMut::from_row_major_slice_mut(c_i, d, q),
+                Accum::Replace,
+                s_i,
+                f_i,
+                1.0,
+                Par::Seq,
+            );
+            for (x, &c) in x_sum.iter_mut().zip(&*c_i) {
+                *x += c;
+            }
+        }
+    }
+}
+
+/// GB fast path: the chunks of [`gb_traverse`] (`[X_t ; Y_t | W_t ; Z_t]` per `t`), added in
+/// order, then `ĝ_{p,r} = (1/N) Σ_t (X_t − (Y_t / Z_t) W_t)_{p,r}` (the baseline term 0 where
+/// `Z_t = 0`).
 fn gpomdp_baseline_jacobian<P, W>(
     ctx: &Ctx<'_, P, W>,
     plan: Plan,
@@ -972,59 +1112,15 @@ where
     let Dims { n, d, q } = ctx.dims;
     let (wu, wv, t_max) = (2 * d, q + 1, ctx.gamma_pow.len());
     let block = wu * wv;
-    let per_block = gb_block(t_max, wu + wv);
     run_chunks(
         plan,
         b.scratch,
         b.partials,
-        t_max * block,
+        gb_partial_len::<false>(ctx.dims, t_max),
         (&mut [], 0),
         (&mut [], 0),
         |s, episodes, partial, _, _| {
-            s.size(d, q);
-            let lhs = sized(&mut s.lhs, t_max * per_block * wu);
-            let rhs = sized(&mut s.rhs, t_max * per_block * wv);
-            let running = &mut s.running[..d];
-            for first in episodes.clone().step_by(per_block) {
-                let len = per_block.min(episodes.end - first);
-                for e in 0..len {
-                    let ep = ctx.data.episode(first + e);
-                    running.fill(0.0);
-                    for (t, &w) in ctx.gamma_pow.iter().enumerate() {
-                        let at = t * per_block + e;
-                        let u = &mut lhs[at * wu..(at + 1) * wu];
-                        let v = &mut rhs[at * wv..(at + 1) * wv];
-                        if t >= ep.len() {
-                            u.fill(0.0);
-                            v.fill(0.0);
-                            continue;
-                        }
-                        let phi =
-                            observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
-                        let (u_s, u_s2) = u.split_at_mut(d);
-                        let per_component = running.iter_mut().zip(u_s).zip(u_s2);
-                        for (((x, us), us2), &g) in per_component.zip(&s.score) {
-                            *x += g;
-                            *us = *x;
-                            *us2 = *x * *x;
-                        }
-                        for (c, &f) in v.iter_mut().zip(phi) {
-                            *c = w * f;
-                        }
-                        v[q] = 1.0;
-                    }
-                }
-                for t in 0..t_max {
-                    add_products(
-                        &mut partial[t * block..(t + 1) * block],
-                        &lhs[t * per_block * wu..(t + 1) * per_block * wu],
-                        &rhs[t * per_block * wv..(t + 1) * per_block * wv],
-                        wu,
-                        wv,
-                        len,
-                    );
-                }
-            }
+            gb_traverse::<false, _, _>(ctx, s, episodes, partial, &mut [], &mut [])
         },
     );
     reduce_in_order(b.partials, t_max * block, b.totals);
@@ -1049,20 +1145,21 @@ where
     ensure_finite(ctx, &[b.acc, b.totals])
 }
 
-/// GB with per-episode contributions, in one traversal.
+/// GB with per-episode contributions `c_i = X_i − Σ_t S_t ∘ b_t`, in one traversal
+/// ([`gb_traverse`] with `KEEP`) and one pass over the kept running scores.
 ///
-/// During it, per chunk: the running scores `S_t` are kept (`per_episode`, `[p][episode][t]`,
-/// zero beyond an episode's end); blocks of episodes buffer `S_t²` and `[γᵗφ_t ; 1]` per step,
-/// from which one product per `t` accumulates `Y_t = Σ_i S_t² ⊗ γᵗφ_t` and `Z_t = Σ_i S_t²`
-/// (a `d × (q+1)` partial per `t`); and each episode's `X_i = Σ_t S_t (γᵗφ_t)ᵀ` is one
-/// `d × T_i × q` product into `contrib[i]`. After the chunk partials are added in order,
-/// `b_t = Y_t / Z_t` (0 where `Z_t = 0`), and per chunk and component `p` one product
-/// `(episodes × T_max)·(T_max × q)` gives `Σ_t S_{t,p} b_{t,p,·}`, subtracted from
-/// `contrib`: `c_i = X_i − Σ_t S_t ∘ b_t`.
+/// After the traversal's partials are added in order: `b_t = Y_t / Z_t` (0 where `Z_t = 0`)
+/// into `baseline` as `[p][t][r]`, and the mean `m' = (Σ_i X_i − Σ_t W_t ∘ b_t) / N` into
+/// `acc`, known before any `c_i`. Then per chunk: per component `p` one product
+/// `(episodes × T_max)·(T_max × q)` gives `Σ_t S_{t,p} b_{t,p,·}`, subtracted from `contrib`;
+/// with `summarize`, the same pass adds to the chunk's partial `[Σ_i c_i (d·q) ;
+/// A_r = Σ_i (c_{i,·,r} − m'_r)(c_{i,·,r} − m'_r)ᵀ (q blocks d × d)]`, added in order into
+/// `totals` for [`gb_summary`].
 fn gpomdp_baseline_contributions<P, W>(
     ctx: &Ctx<'_, P, W>,
     plan: Plan,
     b: &mut Buffers<'_>,
+    summarize: bool,
 ) -> Result<()>
 where
     P: DifferentiablePolicy + ?Sized,
@@ -1070,98 +1167,33 @@ where
 {
     let Dims { n, d, q } = ctx.dims;
     let dq = d * q;
+    let dd = d * d;
     let (wv, t_max) = (q + 1, ctx.gamma_pow.len());
     let block = d * wv;
-    let per_block = gb_block(t_max, d + wv);
     // Running scores of one chunk: `[p][episode in chunk][t]`, `p` strides of `stride_p`.
     let stride_p = EPISODES_PER_CHUNK * t_max;
     let kept = d * stride_p;
     resized(b.contrib, n * dq);
     resized(b.per_episode, plan.n_chunks * kept);
+    let partial_len = gb_partial_len::<true>(ctx.dims, t_max);
     run_chunks(
         plan,
         b.scratch,
         b.partials,
-        t_max * block,
+        partial_len,
         (b.contrib, EPISODES_PER_CHUNK * dq),
         (b.per_episode, kept),
         |s, episodes, partial, contrib, scores| {
-            s.size(d, q);
-            let lhs = sized(&mut s.lhs, t_max * per_block * d);
-            let rhs = sized(&mut s.rhs, t_max * per_block * wv);
-            let running = &mut s.running[..d];
-            for first in episodes.clone().step_by(per_block) {
-                let len = per_block.min(episodes.end - first);
-                for e in 0..len {
-                    let k = first - episodes.start + e;
-                    let ep = ctx.data.episode(first + e);
-                    running.fill(0.0);
-                    for (t, &w) in ctx.gamma_pow.iter().enumerate() {
-                        let at = t * per_block + e;
-                        let u = &mut lhs[at * d..(at + 1) * d];
-                        let v = &mut rhs[at * wv..(at + 1) * wv];
-                        // S_{t,p} for p = 0..d, `stride_p` apart.
-                        let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
-                        if t >= ep.len() {
-                            u.fill(0.0);
-                            v.fill(0.0);
-                            kept.take(d).for_each(|x| *x = 0.0);
-                            continue;
-                        }
-                        let phi =
-                            observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
-                        let per_component = running.iter_mut().zip(u.iter_mut()).zip(kept);
-                        for (((x, us2), slot), &g) in per_component.zip(&s.score) {
-                            *x += g;
-                            *us2 = *x * *x;
-                            *slot = *x;
-                        }
-                        for (c, &f) in v.iter_mut().zip(phi) {
-                            *c = w * f;
-                        }
-                        v[q] = 1.0;
-                    }
-                }
-                for t in 0..t_max {
-                    add_products(
-                        &mut partial[t * block..(t + 1) * block],
-                        &lhs[t * per_block * d..(t + 1) * per_block * d],
-                        &rhs[t * per_block * wv..(t + 1) * per_block * wv],
-                        d,
-                        wv,
-                        len,
-                    );
-                }
-                for e in 0..len {
-                    let k = first - episodes.start + e;
-                    let steps = ctx.data.episode(first + e).len();
-                    let c =
-                        MatMut::from_row_major_slice_mut(&mut contrib[k * dq..(k + 1) * dq], d, q);
-                    if steps == 0 {
-                        continue;
-                    }
-                    let s_i = MatRef::from_row_major_slice_with_stride(
-                        &scores[k * t_max..],
-                        d,
-                        steps,
-                        stride_p,
-                    );
-                    let f_i = MatRef::from_row_major_slice_with_stride(
-                        &rhs[e * wv..],
-                        steps,
-                        q,
-                        per_block * wv,
-                    );
-                    matmul(c, Accum::Replace, s_i, f_i, 1.0, Par::Seq);
-                }
-            }
+            gb_traverse::<true, _, _>(ctx, s, episodes, partial, contrib, scores)
         },
     );
-    reduce_in_order(b.partials, t_max * block, b.totals);
+    reduce_in_order(b.partials, partial_len, b.totals);
     ensure_finite(ctx, &[b.totals])?;
+    let (blocks, rest) = b.totals.split_at(t_max * block);
+    let (w_sums, x_sum) = rest.split_at(t_max * d);
     // b_{t,p,r} into `baseline` as `[p][t][r]`.
     resized(b.baseline, d * t_max * q);
-    for (t, block_t) in b.totals.chunks_exact(block).enumerate() {
+    for (t, block_t) in blocks.chunks_exact(block).enumerate() {
         let z = &block_t[q * d..];
         for p in 0..d {
             for r in 0..q {
@@ -1173,15 +1205,29 @@ where
             }
         }
     }
+    // m' = (Σ_i X_i − Σ_t W_t ∘ b_t) / N, row-major, the centre of the covariance sums.
+    resized(b.acc, dq);
+    b.acc.copy_from_slice(x_sum);
+    for p in 0..d {
+        for t in 0..t_max {
+            let w = w_sums[t * d + p];
+            let b_pt = &b.baseline[(p * t_max + t) * q..(p * t_max + t + 1) * q];
+            for (m, &bv) in b.acc[p * q..(p + 1) * q].iter_mut().zip(b_pt) {
+                *m -= w * bv;
+            }
+        }
+    }
+    scale(b.acc, 1.0 / n as f64);
     let baseline = &*b.baseline;
+    let centre = &*b.acc;
     run_chunks(
         plan,
         b.scratch,
         b.partials,
-        0,
+        if summarize { dq + q * dd } else { 0 },
         (b.contrib, EPISODES_PER_CHUNK * dq),
         (b.per_episode, kept),
-        |_, episodes, _, contrib, scores| {
+        |s, episodes, partial, contrib, scores| {
             let len = episodes.len();
             for p in 0..d {
                 let s_p = MatRef::from_row_major_slice(
@@ -1206,9 +1252,76 @@ where
                 .transpose_mut();
                 matmul(c_p, Accum::Add, s_p, b_p, -1.0, Par::Seq);
             }
+            if !summarize {
+                return;
+            }
+            let (sum, blocks) = partial.split_at_mut(dq);
+            // Σ_i c_i in episode order; the rows centred on m' and transposed per episode,
+            // `[r][p]`, so that column `r` is `d` consecutive values.
+            let centred = sized(&mut s.tmp, len * dq);
+            for (x, c) in centred.chunks_exact_mut(dq).zip(contrib.chunks_exact(dq)) {
+                for (m, &v) in sum.iter_mut().zip(c) {
+                    *m += v;
+                }
+                for p in 0..d {
+                    for r in 0..q {
+                        x[r * d + p] = c[p * q + r] - centre[p * q + r];
+                    }
+                }
+            }
+            let a = MatRef::from_row_major_slice(centred, len, dq);
+            for (r, block) in blocks.chunks_exact_mut(dd).enumerate() {
+                let a_r = a.subcols(r * d, d);
+                let dst = MatMut::from_column_major_slice_mut(block, d, d);
+                matmul(dst, Accum::Add, a_r.transpose(), a_r, 1.0, Par::Seq);
+            }
         },
     );
+    if summarize {
+        reduce_in_order(b.partials, dq + q * dd, b.totals);
+    }
     Ok(())
+}
+
+/// GB's estimate from the sums of [`gpomdp_baseline_contributions`] with `summarize` (in
+/// `totals`, the centre `m'` in `acc`): `D = m = (1/N) Σ_i c_i` and, with `δ = m − m'`,
+/// `Σ_i (c_i − m)(c_i − m)ᵀ = A_r − N δ_r δ_rᵀ` (exact for any centre; `m'` equals `m` up to
+/// rounding, so nothing cancels), divided by `N − 1`.
+fn gb_summary<P, W>(ctx: &Ctx<'_, P, W>, b: &Buffers<'_>) -> Result<GradientEstimate>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { n, d, q } = ctx.dims;
+    let dq = d * q;
+    let dd = d * d;
+    let nf = n as f64;
+    let (sum, blocks) = b.totals.split_at(dq);
+    let mean: Vec<f64> = sum.iter().map(|&v| v * (1.0 / nf)).collect();
+    ensure_finite(ctx, &[&mean, blocks])?;
+    let jacobian = Mat::from_fn(d, q, |p, r| mean[p * q + r]);
+    let delta: Vec<f64> = mean.iter().zip(&*b.acc).map(|(m, c)| m - c).collect();
+    let denom = nf - 1.0;
+    // Symmetric by construction up to rounding; the lower triangle is used for both halves.
+    let covariance: Vec<Mat<f64>> = blocks
+        .chunks_exact(dd)
+        .enumerate()
+        .map(|(r, block)| {
+            Mat::from_fn(d, d, |a, c| {
+                let (hi, lo) = (a.max(c), a.min(c));
+                (block[hi + lo * d] - nf * delta[hi * q + r] * delta[lo * q + r]) / denom
+            })
+        })
+        .collect();
+    let stderr = Mat::from_fn(d, q, |p, r| (covariance[r][(p, p)] / nf).sqrt());
+    Ok(GradientEstimate {
+        jacobian,
+        stderr: Some(stderr),
+        covariance: Some(covariance),
+        n_episodes: n,
+        estimator: Estimator::GpomdpBaseline,
+        warnings: Vec::new(),
+    })
 }
 
 /// eNAC pass: chunk partials `[Σ ψψᵀ ((d+1)², row-major) ; Σ ψ R_iᵀ ((d+1) × q)]`, added in

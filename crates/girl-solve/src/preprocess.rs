@@ -299,28 +299,23 @@ pub fn preprocess_dataset(
     let constant_test =
         lengths.iter().all(|&l| l == lengths[0]) && dataset.terminal().iter().all(|&t| !t);
 
-    // Per-feature max |φ| and spread around the first step (one pass), and the Gram matrix
-    // FᵀF of the raw features (faer's product on the step-major data, no copy).
+    // Per-feature max |φ|, spread around the first step and sum of squares, in one pass.
     let first = &feats[..q];
     let mut max_abs = vec![0.0f64; q];
     let mut spread = vec![0.0f64; q];
+    let mut sumsq = vec![0.0f64; q];
     for row in feats.chunks_exact(q) {
-        for ((m, sp), (v, f0)) in max_abs
+        for (((m, sp), ss), (v, f0)) in max_abs
             .iter_mut()
             .zip(spread.iter_mut())
+            .zip(sumsq.iter_mut())
             .zip(row.iter().zip(first))
         {
             *m = m.max(v.abs());
             *sp = sp.max((v - f0).abs());
+            *ss += v * v;
         }
     }
-    let fm = faer::MatRef::from_row_major_slice(feats, n, q);
-    let gm = fm.transpose() * fm;
-    // faer's product leaves the upper vector state dirty; the scalar loops below would pay
-    // the AVX/SSE transition penalty on every instruction (see `clear_simd_upper_state`).
-    crate::lspi::clear_simd_upper_state();
-    let gram: Vec<f64> = (0..q * q).map(|k| gm[(k / q, k % q)]).collect(); // row-major
-    let sumsq: Vec<f64> = (0..q).map(|r| gram[r * q + r]).collect();
 
     let mut dropped = Vec::new();
     let mut kept_idx: Vec<usize> = Vec::new();
@@ -339,26 +334,54 @@ pub fn preprocess_dataset(
             kept_idx.push(r);
         }
     }
+    if kept_idx.is_empty() {
+        return FeatureSelection::from_drops(q, dropped);
+    }
     // Unit-norm scaling (scaled by max |φ| first, so the norm cannot overflow or underflow).
-    let inv_norm: Vec<f64> = kept_idx
-        .iter()
-        .map(|&r| {
-            let m = max_abs[r];
-            let ss = if sumsq[r].is_finite() && sumsq[r] > 1e-290 {
-                sumsq[r] / (m * m)
-            } else {
-                feats
-                    .chunks_exact(q)
-                    .map(|row| (row[r] / m) * (row[r] / m))
-                    .sum()
-            };
-            1.0 / (m * ss.sqrt())
-        })
-        .collect();
-    // Fast exit: if the scaled Gram matrix is safely non-singular (λ_min > gram_skip_tol,
+    let unit_scale = |sumsq: &[f64]| -> Vec<f64> {
+        kept_idx
+            .iter()
+            .map(|&r| {
+                let m = max_abs[r];
+                let ss = if sumsq[r].is_finite() && sumsq[r] > 1e-290 {
+                    sumsq[r] / (m * m)
+                } else {
+                    feats
+                        .chunks_exact(q)
+                        .map(|row| (row[r] / m) * (row[r] / m))
+                        .sum()
+                };
+                1.0 / (m * ss.sqrt())
+            })
+            .collect()
+    };
+    // Fast exit: if the scaled Gram matrix is safely non-singular (λ_min > GRAM_SKIP_TOL,
     // far above its rounding error n·eps), every residual norm is ≥ σ_min(F) ≫ dependence_tol
-    // and nothing can be dropped: the orthogonal QR below is skipped.
-    if !kept_idx.is_empty() && gram_is_safely_regular(&gram, q, &kept_idx, &inv_norm, n) {
+    // and nothing can be dropped: the orthogonal QR below is skipped. Tried first on the
+    // leading rows only: the Gram of all rows is that of the leading ones plus a positive
+    // semi-definite matrix, so with both scaled by the norms of all rows its λ_min is at least
+    // the leading rows' — when they pass, all rows pass, at a fraction of the cost.
+    let lead = n.min(GRAM_LEAD_ROWS.max(16 * q));
+    let gram_of = |rows: usize| -> Vec<f64> {
+        // FᵀF of the leading `rows` rows (faer's product on the step-major data, no copy).
+        let fm = faer::MatRef::from_row_major_slice(&feats[..rows * q], rows, q);
+        let gm = fm.transpose() * fm;
+        // faer's product leaves the upper vector state dirty; the scalar loops below would
+        // pay the AVX/SSE transition penalty on every instruction (see
+        // `clear_simd_upper_state`).
+        crate::lspi::clear_simd_upper_state();
+        (0..q * q).map(|k| gm[(k / q, k % q)]).collect() // row-major
+    };
+    if lead < n {
+        let inv_norm = unit_scale(&sumsq);
+        if gram_is_safely_regular(&gram_of(lead), q, &kept_idx, &inv_norm, lead) {
+            return FeatureSelection::from_drops(q, dropped);
+        }
+    }
+    let gram = gram_of(n);
+    let sumsq: Vec<f64> = (0..q).map(|r| gram[r * q + r]).collect();
+    let inv_norm = unit_scale(&sumsq);
+    if gram_is_safely_regular(&gram, q, &kept_idx, &inv_norm, n) {
         return FeatureSelection::from_drops(q, dropped);
     }
     let candidates: Vec<(usize, Vec<f64>)> = kept_idx
@@ -407,6 +430,10 @@ pub fn preprocess_dataset(
 /// square root (1e-3) is far above `dependence_tol` (1e-10), and the Gram's rounding error
 /// (`n·eps`, 1e-11 at 50 000 steps) far below it.
 const GRAM_SKIP_TOL: f64 = 1e-6;
+
+/// Leading rows whose Gram matrix is tried first for the fast exit of §4 step 2a (at least
+/// `16·q`); all rows when it is inconclusive.
+const GRAM_LEAD_ROWS: usize = 2048;
 
 fn gram_is_safely_regular(
     gram: &[f64],
@@ -754,6 +781,42 @@ mod tests {
             let d = ds(feats, 3, vec![0, 20, 40], vec![true, false]);
             let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
             assert_eq!(sel.dropped.len(), usize::from(dropped), "h = {h}");
+        }
+    }
+
+    #[test]
+    fn long_data_take_the_leading_rows_fast_exit_only_when_all_rows_agree() {
+        // 3000 steps (more than GRAM_LEAD_ROWS): independent features are all kept through
+        // the leading-rows test; an exact dependence f2 = f0 + f1 is still dropped (the
+        // leading rows are singular, so every row is examined); and a dependence confined to
+        // the leading rows (f2 = f0 + f1 there, not after) must not drop f2.
+        let n = 3000;
+        assert!(n > GRAM_LEAD_ROWS);
+        let f0: Vec<f64> = (0..n).map(|t| (t as f64 * 0.37).sin()).collect();
+        let f1: Vec<f64> = (0..n).map(|t| (t as f64 * 0.11).cos()).collect();
+        let g: Vec<f64> = (0..n).map(|t| ((t * t) as f64 * 0.05).sin()).collect();
+        let cases: [(&dyn Fn(usize) -> f64, usize); 3] = [
+            (&|t| g[t], 0),
+            (&|t| f0[t] + f1[t], 1),
+            (
+                &|t| f0[t] + f1[t] + if t < GRAM_LEAD_ROWS { 0.0 } else { g[t] },
+                0,
+            ),
+        ];
+        for (k, (third, n_dropped)) in cases.iter().enumerate() {
+            let mut feats = Vec::new();
+            for t in 0..n {
+                feats.extend_from_slice(&[f0[t], f1[t], third(t)]);
+            }
+            let d = ds(feats, 3, vec![0, 1000, 3000], vec![true, false]);
+            let sel = preprocess_dataset(&d, &PreprocessOptions::default()).unwrap();
+            assert_eq!(sel.dropped.len(), *n_dropped, "case {k}: {sel:?}");
+            if *n_dropped == 1 {
+                assert!(matches!(
+                    sel.dropped[0].reason,
+                    DropReason::LinearlyDependentInData { .. }
+                ));
+            }
         }
     }
 
