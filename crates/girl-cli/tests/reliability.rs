@@ -640,7 +640,8 @@ fn a_rerun_replaces_the_whole_set_and_keeps_other_files() {
     assert_eq!(names.len(), 4, "{names:?}");
 }
 
-/// Starts `girl simulate lqr` into `out` with enough episodes that writing takes a while,
+/// Starts `girl simulate lqr` into `out` with enough episodes (10⁷ rows) that writing takes
+/// seconds even on a quiet machine (20000 episodes finished before the signal landed),
 /// waits until its temporary `demos.csv` has data, interrupts it with SIGINT and returns once it
 /// has ended; asserts that the signal, not a normal exit, ended it.
 fn interrupt_simulation(out: &Path, tmp_demos: impl Fn() -> Option<std::path::PathBuf>) {
@@ -652,7 +653,7 @@ fn interrupt_simulation(out: &Path, tmp_demos: impl Fn() -> Option<std::path::Pa
         "--weights",
         "1",
         "--episodes",
-        "20000",
+        "200000",
         "--seed",
         "5",
         "--out",
