@@ -680,14 +680,38 @@ fn interrupt_simulation(out: &Path, tmp_demos: impl Fn() -> Option<std::path::Pa
         );
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
+    // A process started in the background by a non-interactive shell (as CI may run us)
+    // inherits SIGINT ignored; SIGTERM then stands in for it: same default action, same test.
+    let (flag, signal) = if sigint_ignored() {
+        ("-TERM", 15)
+    } else {
+        ("-INT", 2)
+    };
     let kill = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([flag, &child.id().to_string()])
         .status()
         .unwrap();
     assert!(kill.success());
     let status = child.wait().unwrap();
     use std::os::unix::process::ExitStatusExt;
-    assert_eq!(status.signal(), Some(2), "{status:?}: not ended by SIGINT");
+    assert_eq!(
+        status.signal(),
+        Some(signal),
+        "{status:?}: not ended by {flag}"
+    );
+}
+
+/// Whether this process ignores SIGINT (bit 1 of `SigIgn` in /proc/self/status); children
+/// inherit the disposition.
+fn sigint_ignored() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("SigIgn:"))
+                .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+        })
+        .is_some_and(|mask| mask & 0b10 != 0)
 }
 
 /// The first `girl-tmp` directory in `dir`, if any, joined with `demos.csv`.
