@@ -428,25 +428,17 @@ impl<'a, P: DifferentiablePolicy + ?Sized> IrlProblem<'a, P> {
             preprocess = t.elapsed().as_secs_f64();
             Ok(selection)
         };
-        let (algorithm, weights, kept, dropped, diagnostics) = match &solver {
-            Solver::Pgirl(pgirl) => {
-                let selection = preprocessed(pgirl.preprocess())?;
-                let r = pgirl.solve_with_selection(&jacobian, &selection, Some(n_episodes))?;
-                let FeatureSelection { kept, dropped } = selection;
-                let diagnostics = SolverDiagnostics::Pgirl(r.diagnostics);
-                (Algorithm::Pgirl, r.weights, kept, dropped, diagnostics)
-            }
-            Solver::Girl(girl) => {
-                let selection = preprocessed(girl.preprocess())?;
-                let r = girl.solve_with_selection(&jacobian, &selection)?;
-                let FeatureSelection { kept, dropped } = selection;
-                let diagnostics = SolverDiagnostics::Girl {
-                    objective: r.objective,
-                    diagnostics: r.diagnostics,
-                };
-                (Algorithm::Girl, r.weights, kept, dropped, diagnostics)
-            }
-            Solver::GeneralGirl { max_evaluations } => {
+        let cached = solve_on_jacobian(
+            &solver,
+            &jacobian,
+            full_covariance.as_ref(),
+            n_episodes,
+            &mut warnings,
+            &mut preprocessed,
+        )?;
+        let (algorithm, weights, kept, dropped, diagnostics) = match (cached, &solver) {
+            (Some(outcome), _) => outcome,
+            (None, Solver::GeneralGirl { max_evaluations }) => {
                 let r = GeneralGirl::new(self.estimator, self.gamma)
                     .max_evaluations(*max_evaluations)
                     .solve(self.data, self.policy, &LinearReward::of(self.data))?;
@@ -459,14 +451,7 @@ impl<'a, P: DifferentiablePolicy + ?Sized> IrlProblem<'a, P> {
                 };
                 (Algorithm::Girl, r.weights, kept, Vec::new(), diagnostics)
             }
-            Solver::SigmaGirl(sigma) => {
-                let selection = preprocessed(sigma.preprocess())?;
-                let full = full_covariance
-                    .as_ref()
-                    .expect("the gradient stage estimated it for Σ-GIRL");
-                let r = sigma.solve_with_selection(&jacobian, full, &selection)?;
-                sigma_outcome(r, full, &mut warnings)
-            }
+            (None, _) => unreachable!("solve_on_jacobian handles every other solver"),
         };
 
         let t_bound = Instant::now();
@@ -523,6 +508,47 @@ type Outcome = (
     Vec<DroppedFeature>,
     SolverDiagnostics,
 );
+
+/// The solvers that work on a cached `D̂` (PGIRL, GIRL on `D̂`, Σ-GIRL), shared by
+/// [`IrlProblem::solve`] and [`GradientProblem::solve`]; `None` for [`Solver::GeneralGirl`],
+/// which re-estimates the gradient and is each problem's own business. `preprocessed` runs the
+/// problem's pre-processing (on the data or on `D̂`) and times it; `full_covariance` is present
+/// exactly when the solver is Σ-GIRL.
+fn solve_on_jacobian(
+    solver: &Solver,
+    jacobian: &Mat<f64>,
+    full_covariance: Option<&JacobianCovariance>,
+    n_episodes: usize,
+    warnings: &mut Vec<String>,
+    preprocessed: &mut dyn FnMut(&PreprocessOptions) -> Result<FeatureSelection>,
+) -> Result<Option<Outcome>> {
+    Ok(Some(match solver {
+        Solver::Pgirl(pgirl) => {
+            let selection = preprocessed(pgirl.preprocess())?;
+            let r = pgirl.solve_with_selection(jacobian, &selection, Some(n_episodes))?;
+            let FeatureSelection { kept, dropped } = selection;
+            let diagnostics = SolverDiagnostics::Pgirl(r.diagnostics);
+            (Algorithm::Pgirl, r.weights, kept, dropped, diagnostics)
+        }
+        Solver::Girl(girl) => {
+            let selection = preprocessed(girl.preprocess())?;
+            let r = girl.solve_with_selection(jacobian, &selection)?;
+            let FeatureSelection { kept, dropped } = selection;
+            let diagnostics = SolverDiagnostics::Girl {
+                objective: r.objective,
+                diagnostics: r.diagnostics,
+            };
+            (Algorithm::Girl, r.weights, kept, dropped, diagnostics)
+        }
+        Solver::SigmaGirl(sigma) => {
+            let selection = preprocessed(sigma.preprocess())?;
+            let full = full_covariance.expect("the gradient stage estimates it for Σ-GIRL");
+            let r = sigma.solve_with_selection(jacobian, full, &selection)?;
+            sigma_outcome(r, full, warnings)
+        }
+        Solver::GeneralGirl { .. } => return Ok(None),
+    }))
+}
 
 /// Σ-GIRL's result as a solver branch's outcome; its notes and the covariance's go to
 /// `warnings`.
@@ -684,40 +710,22 @@ impl<'a> GradientProblem<'a> {
             preprocess = t.elapsed().as_secs_f64();
             Ok(selection)
         };
-        let (algorithm, weights, kept, dropped, diagnostics) = match &solver {
-            Solver::Pgirl(pgirl) => {
-                let selection = preprocessed(pgirl.preprocess())?;
-                let r = pgirl.solve_with_selection(&jacobian, &selection, Some(n_episodes))?;
-                let FeatureSelection { kept, dropped } = selection;
-                let diagnostics = SolverDiagnostics::Pgirl(r.diagnostics);
-                (Algorithm::Pgirl, r.weights, kept, dropped, diagnostics)
-            }
-            Solver::Girl(girl) => {
-                let selection = preprocessed(girl.preprocess())?;
-                let r = girl.solve_with_selection(&jacobian, &selection)?;
-                let FeatureSelection { kept, dropped } = selection;
-                let diagnostics = SolverDiagnostics::Girl {
-                    objective: r.objective,
-                    diagnostics: r.diagnostics,
-                };
-                (Algorithm::Girl, r.weights, kept, dropped, diagnostics)
-            }
-            Solver::GeneralGirl { .. } => {
-                return Err(SolveError::InvalidParameter(
-                    girl_mdp::InvalidParameter::without_value(
-                        "solver",
-                        "paper-faithful GIRL re-estimates the gradient from the demonstrations                          at every evaluation, and per-episode gradient samples are not                          demonstrations: use PGIRL, GIRL on the cached Jacobian or Σ-GIRL",
-                    ),
-                ));
-            }
-            Solver::SigmaGirl(sigma) => {
-                let selection = preprocessed(sigma.preprocess())?;
-                let full = full_covariance
-                    .as_ref()
-                    .expect("estimated above for Σ-GIRL");
-                let r = sigma.solve_with_selection(&jacobian, full, &selection)?;
-                sigma_outcome(r, full, &mut warnings)
-            }
+        let cached = solve_on_jacobian(
+            &solver,
+            &jacobian,
+            full_covariance.as_ref(),
+            n_episodes,
+            &mut warnings,
+            &mut preprocessed,
+        )?;
+        let Some((algorithm, weights, kept, dropped, diagnostics)) = cached else {
+            // Solver::GeneralGirl: it re-estimates the gradient from demonstrations.
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "solver",
+                    "paper-faithful GIRL re-estimates the gradient from the demonstrations                          at every evaluation, and per-episode gradient samples are not                          demonstrations: use PGIRL, GIRL on the cached Jacobian or Σ-GIRL",
+                ),
+            ));
         };
 
         let t_bound = Instant::now();
