@@ -1,18 +1,14 @@
 //! `girl fit` and `girl jacobian` on the library path: the same numbers as the binary before
 //! the rewrite (fixtures), the discount's sources, and the human-readable report.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use serde_json::Value;
 
 mod common;
 
-use common::{girl, scratch, stderr, stdout, stdout_json};
-
-fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
-}
+use common::{fixtures, girl, scratch, stderr, stdout, stdout_json};
 
 fn json(o: &Output) -> Value {
     stdout_json(o)

@@ -2,49 +2,11 @@
 //! files this test writes: per-episode gradient samples with a planted structure (an exact
 //! zero-gradient direction per intention), and broken files.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-fn girl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_girl"))
-        .args(args)
-        .output()
-        .expect("run girl")
-}
+mod common;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("girl-sigma-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    assert!(o.status.success(), "failed: {}", stderr(o));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn json(o: &Output) -> serde_json::Value {
-    serde_json::from_str(&stdout(o)).expect("JSON on stdout")
-}
-
-fn assert_fails(o: &Output, fragments: &[&str]) {
-    let err = stderr(o);
-    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
-    assert!(err.starts_with("error: "), "{err}");
-    assert!(!err.contains("panicked"), "{err}");
-    for f in fragments {
-        assert!(err.contains(f), "missing {f:?} in: {err}");
-    }
-}
+use common::{assert_fails, fixtures, girl, scratch, stderr, stdout, stdout_json as json};
 
 /// A `.npy` (format 1.0, little-endian float64, C order) of `shape` holding `values`, written
 /// by hand from the format's specification.

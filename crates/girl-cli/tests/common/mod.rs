@@ -24,6 +24,11 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// The committed test fixtures, `crates/girl-cli/tests/fixtures`.
+pub fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
+}
+
 /// Writes `contents` to `dir/name` and returns the path as a string.
 pub fn write(dir: &Path, name: &str, contents: &str) -> String {
     let p = dir.join(name);
