@@ -118,6 +118,36 @@ fn sized(v: &mut Vec<f64>, len: usize) -> &mut [f64] {
     &mut v[..len]
 }
 
+/// Adds, for every reward column `r`, `Σ_i (c_i − m)_{·r} (c_i − m)_{·r}ᵀ` (d × d, column-major)
+/// to block `r` of `blocks`; `contrib` holds the per-episode `c_i` (row-major d × q, one after
+/// another) and `m` the centre. The centred rows are transposed per episode, `[r][p]`, into
+/// `tmp`, so that column `r` is `d` consecutive values for one matrix product per column.
+fn add_centred_column_products(
+    tmp: &mut Vec<f64>,
+    contrib: &[f64],
+    centre: &[f64],
+    d: usize,
+    q: usize,
+    blocks: &mut [f64],
+) {
+    let dq = d * q;
+    let len = contrib.len() / dq;
+    let centred = sized(tmp, len * dq);
+    for (x, c) in centred.chunks_exact_mut(dq).zip(contrib.chunks_exact(dq)) {
+        for p in 0..d {
+            for r in 0..q {
+                x[r * d + p] = c[p * q + r] - centre[p * q + r];
+            }
+        }
+    }
+    let a = MatRef::from_row_major_slice(centred, len, dq);
+    for (r, block) in blocks.chunks_exact_mut(d * d).enumerate() {
+        let a_r = a.subcols(r * d, d);
+        let dst = MatMut::from_column_major_slice_mut(block, d, d);
+        matmul(dst, Accum::Add, a_r.transpose(), a_r, 1.0, Par::Seq);
+    }
+}
+
 fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
@@ -1256,25 +1286,13 @@ where
                 return;
             }
             let (sum, blocks) = partial.split_at_mut(dq);
-            // Σ_i c_i in episode order; the rows centred on m' and transposed per episode,
-            // `[r][p]`, so that column `r` is `d` consecutive values.
-            let centred = sized(&mut s.tmp, len * dq);
-            for (x, c) in centred.chunks_exact_mut(dq).zip(contrib.chunks_exact(dq)) {
+            // Σ_i c_i in episode order, then the products of the rows centred on m'.
+            for c in contrib[..len * dq].chunks_exact(dq) {
                 for (m, &v) in sum.iter_mut().zip(c) {
                     *m += v;
                 }
-                for p in 0..d {
-                    for r in 0..q {
-                        x[r * d + p] = c[p * q + r] - centre[p * q + r];
-                    }
-                }
             }
-            let a = MatRef::from_row_major_slice(centred, len, dq);
-            for (r, block) in blocks.chunks_exact_mut(dd).enumerate() {
-                let a_r = a.subcols(r * d, d);
-                let dst = MatMut::from_column_major_slice_mut(block, d, d);
-                matmul(dst, Accum::Add, a_r.transpose(), a_r, 1.0, Par::Seq);
-            }
+            add_centred_column_products(&mut s.tmp, &contrib[..len * dq], centre, d, q, blocks);
         },
     );
     if summarize {
@@ -1548,22 +1566,7 @@ where
         (&mut [], 0),
         |s, episodes, partial, contrib, _| {
             let len = episodes.len();
-            // Centred and transposed per episode, `[r][p]`, so that column `r` is `d`
-            // consecutive values.
-            let centred = sized(&mut s.tmp, len * dq);
-            for (x, c) in centred.chunks_exact_mut(dq).zip(contrib.chunks_exact(dq)) {
-                for p in 0..d {
-                    for r in 0..q {
-                        x[r * d + p] = c[p * q + r] - mean[p * q + r];
-                    }
-                }
-            }
-            let a = MatRef::from_row_major_slice(centred, len, dq);
-            for (r, block) in partial.chunks_exact_mut(dd).enumerate() {
-                let a_r = a.subcols(r * d, d);
-                let dst = MatMut::from_column_major_slice_mut(block, d, d);
-                matmul(dst, Accum::Add, a_r.transpose(), a_r, 1.0, Par::Seq);
-            }
+            add_centred_column_products(&mut s.tmp, &contrib[..len * dq], mean, d, q, partial);
         },
     );
     reduce_in_order(b.partials, q * dd, b.totals);
