@@ -723,7 +723,9 @@ impl<'a> GradientProblem<'a> {
             return Err(SolveError::InvalidParameter(
                 girl_mdp::InvalidParameter::without_value(
                     "solver",
-                    "paper-faithful GIRL re-estimates the gradient from the demonstrations                          at every evaluation, and per-episode gradient samples are not                          demonstrations: use PGIRL, GIRL on the cached Jacobian or Σ-GIRL",
+                    "paper-faithful GIRL re-estimates the gradient from the demonstrations at every \
+                     evaluation, and per-episode gradient samples are not demonstrations: use \
+                     PGIRL, GIRL on the cached Jacobian or Σ-GIRL",
                 ),
             ));
         };
@@ -934,6 +936,7 @@ mod tests {
             })
             .unwrap_err();
         assert!(e.to_string().contains("demonstrations"), "{e}");
+        assert!(!e.to_string().contains("  "), "runs of spaces in: {e}");
         let e = from_samples
             .confidence_delta(0.0)
             .solve(Pgirl::new())
