@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use crate::common::{
     CliError, CliResult, load_demos, load_policy, parse_estimator, print_json, print_out,
-    resolve_gamma,
+    resolve_gamma, warn,
 };
 use crate::fit::parse_covariance;
 
@@ -196,7 +196,7 @@ pub(crate) fn cluster_command(a: &ClusterArgs) -> CliResult<()> {
         .fit(&agents)
         .map_err(|e| CliError::Message(format!("clustering: {e}")))?;
     for w in &result.warnings {
-        eprintln!("warning: {w}");
+        warn(w);
     }
     if a.json {
         print_json(&ClusterRecord {

@@ -203,6 +203,22 @@ pub(crate) fn stdout_was_closed() -> bool {
     }
 }
 
+/// Whether this process inherited `signal` as ignored (bit `signal − 1` of `SigIgn` in
+/// `/proc/self/status`; Linux). Elsewhere, or when that file cannot be read: false.
+pub(crate) fn signal_ignored(signal: i32) -> bool {
+    if !(1..=64).contains(&signal) {
+        return false;
+    }
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("SigIgn:"))
+                .and_then(|mask| u64::from_str_radix(mask.trim(), 16).ok())
+        })
+        .is_some_and(|mask| mask & (1 << (signal - 1)) != 0)
+}
+
 /// A warning on stderr (`warning: …`); a failure to write it is ignored (`eprintln!` would
 /// panic on a full or closed stderr).
 pub(crate) fn warn(message: impl std::fmt::Display) {

@@ -19,7 +19,7 @@ use serde::Serialize;
 
 use crate::common::{
     CliError, CliResult, GammaSource, format_seconds, load_demos, load_policy, parse_estimator,
-    print_json, print_out, resolve_gamma,
+    print_json, print_out, resolve_gamma, warn,
 };
 
 #[derive(Args, Debug)]
@@ -269,7 +269,7 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
     solution.timing.load = Some(load);
     solution.timing.policy_fit = Some(policy_fit);
     for w in &solution.warnings {
-        eprintln!("warning: {w}");
+        warn(w);
     }
     if a.json {
         print_json(&FitRecord {
@@ -321,7 +321,7 @@ fn fit_gradients(a: &FitArgs, path: &std::path::Path) -> CliResult<()> {
         })?;
     solution.timing.load = Some(load);
     for w in &solution.warnings {
-        eprintln!("warning: {w}");
+        warn(w);
     }
     if a.json {
         print_json(&GradientFitRecord {

@@ -51,7 +51,8 @@ impl Objectives {
         match self {
             Objectives::Paper => check_simplex(weights, dim),
             Objectives::StateAction if weights.len() != 2 => Err(format!(
-                "--weights has {} entries but --objectives state-action has 2 objectives                  (state cost, action cost)",
+                "--weights has {} entries but --objectives state-action has 2 objectives \
+                 (state cost, action cost)",
                 weights.len()
             )
             .into()),

@@ -30,6 +30,8 @@ Exit status:
      estimation or solve, or output that cannot be written (a full disk, stdout closed)
   2  usage error: an unknown subcommand or option, a missing required option, or a value
      that does not parse (e.g. --dim two)
+  130, 143  interrupted by SIGINT or SIGTERM (`girl simulate` first removes its unfinished
+     output; no command leaves a partial file)
 
 File formats and what every reader guarantees: docs/formats.md.";
 

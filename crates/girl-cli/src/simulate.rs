@@ -201,7 +201,13 @@ pub(crate) fn write_simulation(
         parent.join(format!(".{}{tag}", name.to_string_lossy()))
     };
     let _ = std::fs::remove_dir_all(&tmp);
+    remove_pending_output_on_interrupt();
+    let mut pending = PENDING_OUTPUT.lock().unwrap_or_else(|e| e.into_inner());
     std::fs::create_dir(&tmp).map_err(io(&tmp))?;
+    *pending = Some(tmp.clone());
+    // An interrupt from here on removes `tmp` (see `remove_pending_output_on_interrupt`); it
+    // waits for this lock, which is held again while the set is renamed into place.
+    drop(pending);
     let written = (|| -> CliResult<()> {
         let demos = tmp.join("demos.csv");
         let file = File::create(&demos).map_err(io(&demos))?;
@@ -244,13 +250,25 @@ pub(crate) fn write_simulation(
         }
         Ok(())
     })();
+    let mut pending = PENDING_OUTPUT.lock().unwrap_or_else(|e| e.into_inner());
+    *pending = None;
     if let Err(e) = written {
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(e);
     }
+    commit_simulation(out, &tmp, exists)
+}
+
+/// Moves the finished set from `tmp` into `out` (the caller holds [`PENDING_OUTPUT`], so an
+/// interrupt waits until the set is whole).
+fn commit_simulation(out: &Path, tmp: &Path, exists: bool) -> CliResult<()> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source: std::io::Error| CliError::Io { path, source }
+    };
     if !exists {
-        return std::fs::rename(&tmp, out).map_err(|e| {
-            let _ = std::fs::remove_dir_all(&tmp);
+        return std::fs::rename(tmp, out).map_err(|e| {
+            let _ = std::fs::remove_dir_all(tmp);
             io(out)(e)
         });
     }
@@ -263,6 +281,50 @@ pub(crate) fn write_simulation(
         let target = out.join(name);
         std::fs::rename(tmp.join(name), &target).map_err(io(&target))?;
     }
-    let _ = std::fs::remove_dir(&tmp);
+    let _ = std::fs::remove_dir(tmp);
     Ok(())
+}
+
+/// The temporary directory `girl simulate` is writing into, if any.
+static PENDING_OUTPUT: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
+
+/// Installs the interrupt handler of `girl simulate` (once): on SIGINT or SIGTERM it removes the
+/// temporary directory being written (after a rename in progress has finished), says so on
+/// stderr and exits with status 128 + the signal number, as the signal itself would have. A
+/// signal the process inherited as ignored (`nohup`, a background job of a non-interactive
+/// shell) stays ignored. Without this an interrupted run left its hidden `.girl-tmp-PID`
+/// directory behind; failing to install it only loses that clean-up.
+fn remove_pending_output_on_interrupt() {
+    #[cfg(unix)]
+    {
+        static INSTALLED: std::sync::Once = std::sync::Once::new();
+        INSTALLED.call_once(|| {
+            use signal_hook::consts::signal::{SIGINT, SIGTERM};
+            let wanted: Vec<i32> = [SIGINT, SIGTERM]
+                .into_iter()
+                .filter(|&s| !crate::common::signal_ignored(s))
+                .collect();
+            let Ok(mut signals) = signal_hook::iterator::Signals::new(&wanted) else {
+                return;
+            };
+            std::thread::spawn(move || {
+                if let Some(signal) = signals.forever().next() {
+                    let pending = PENDING_OUTPUT.lock().unwrap_or_else(|e| e.into_inner());
+                    let removed = pending
+                        .as_ref()
+                        .is_some_and(|tmp| std::fs::remove_dir_all(tmp).is_ok());
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "error: interrupted{}",
+                        if removed {
+                            "; nothing was written to the output directory"
+                        } else {
+                            ""
+                        }
+                    );
+                    std::process::exit(128 + signal);
+                }
+            });
+        });
+    }
 }

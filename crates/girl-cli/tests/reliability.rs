@@ -643,7 +643,8 @@ fn a_rerun_replaces_the_whole_set_and_keeps_other_files() {
 /// Starts `girl simulate lqr` into `out` with enough episodes (10⁷ rows) that writing takes
 /// seconds even on a quiet machine (20000 episodes finished before the signal landed),
 /// waits until its temporary `demos.csv` has data, interrupts it with SIGINT and returns once it
-/// has ended; asserts that the signal, not a normal exit, ended it.
+/// has ended; asserts that it ended because of the signal (status 128 + signal, after its
+/// clean-up, with the message on stderr).
 fn interrupt_simulation(out: &Path, tmp_demos: impl Fn() -> Option<std::path::PathBuf>) {
     let mut child = girl_cmd(&[
         "simulate",
@@ -660,7 +661,7 @@ fn interrupt_simulation(out: &Path, tmp_demos: impl Fn() -> Option<std::path::Pa
         out.to_str().unwrap(),
     ])
     .stdout(Stdio::null())
-    .stderr(Stdio::null())
+    .stderr(Stdio::piped())
     .spawn()
     .unwrap();
     let started = std::time::Instant::now();
@@ -692,12 +693,17 @@ fn interrupt_simulation(out: &Path, tmp_demos: impl Fn() -> Option<std::path::Pa
         .status()
         .unwrap();
     assert!(kill.success());
-    let status = child.wait().unwrap();
-    use std::os::unix::process::ExitStatusExt;
+    let o = child.wait_with_output().unwrap();
     assert_eq!(
-        status.signal(),
-        Some(signal),
-        "{status:?}: not ended by {flag}"
+        o.status.code(),
+        Some(128 + signal),
+        "{:?}: not ended by {flag}",
+        o.status
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("error: interrupted; nothing was written to the output directory"),
+        "{err}"
     );
 }
 
@@ -730,12 +736,14 @@ fn an_interrupted_simulation_leaves_no_partial_set() {
     let out = dir.join("fresh");
     interrupt_simulation(&out, || tmp_demos_in(&dir));
     assert!(!out.exists(), "a partial set was left at {}", out.display());
+    assert_eq!(tmp_demos_in(&dir), None, "the temporary directory was left");
     // An existing set: it is left as it was, still consistent (fit accepts it).
     let run = simulated(&dir);
     let run = Path::new(&run);
     let before = std::fs::read(run.join("demos.csv")).unwrap();
     let meta_before = std::fs::read(run.join("meta.json")).unwrap();
     interrupt_simulation(run, || tmp_demos_in(run));
+    assert_eq!(tmp_demos_in(run), None, "the temporary directory was left");
     assert_eq!(std::fs::read(run.join("demos.csv")).unwrap(), before);
     assert_eq!(std::fs::read(run.join("meta.json")).unwrap(), meta_before);
     stdout_json(&girl(&[
