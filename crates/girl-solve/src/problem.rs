@@ -454,41 +454,22 @@ impl<'a, P: DifferentiablePolicy + ?Sized> IrlProblem<'a, P> {
             (None, _) => unreachable!("solve_on_jacobian handles every other solver"),
         };
 
-        let t_bound = Instant::now();
-        let error_bound = bound_on_kept(
-            &jacobian,
-            covariance.as_deref(),
-            &kept,
+        Ok(finish(
+            (jacobian, stderr, covariance, warnings),
+            (algorithm, weights, kept, dropped, diagnostics),
+            Provenance {
+                estimator: Some(estimator),
+                gamma: Some(self.gamma),
+                total_steps: Some(self.data.total_steps()),
+            },
             n_episodes,
             self.confidence_delta,
-        );
-        let bound = t_bound.elapsed().as_secs_f64();
-        let solve = t_solve.elapsed().as_secs_f64();
-
-        Ok(IrlSolution {
-            weights,
-            algorithm,
-            estimator: Some(estimator),
-            gamma: Some(self.gamma),
-            n_episodes,
-            total_steps: Some(self.data.total_steps()),
-            jacobian,
-            stderr,
-            covariance,
-            kept,
-            dropped,
-            diagnostics,
-            error_bound,
-            warnings,
-            timing: Timing {
-                load: None,
-                policy_fit: None,
+            Stages {
                 gradient,
-                solve,
                 preprocess,
-                bound,
+                solve_start: t_solve,
             },
-        })
+        ))
     }
 }
 
@@ -578,6 +559,67 @@ fn check_delta(delta: f64) -> Result<()> {
     Ok(())
 }
 
+/// Where `D̂` came from: an estimator on demonstrations ([`IrlProblem`]) or nothing the
+/// solution can name (per-episode gradient samples, [`GradientProblem`]).
+struct Provenance {
+    estimator: Option<Estimator>,
+    gamma: Option<f64>,
+    total_steps: Option<usize>,
+}
+
+/// The stage times measured before the bound: the gradient, the pre-processing, and the start
+/// of the solve stage (which includes the bound).
+struct Stages {
+    gradient: f64,
+    preprocess: f64,
+    solve_start: Instant,
+}
+
+/// The last stage of both problems: the Theorem 2 bound on the kept features, then the
+/// solution with every stage's time.
+fn finish(
+    (jacobian, stderr, covariance, warnings): Moments,
+    (algorithm, weights, kept, dropped, diagnostics): Outcome,
+    provenance: Provenance,
+    n_episodes: usize,
+    confidence_delta: f64,
+    stages: Stages,
+) -> IrlSolution {
+    let t_bound = Instant::now();
+    let error_bound = bound_on_kept(
+        &jacobian,
+        covariance.as_deref(),
+        &kept,
+        n_episodes,
+        confidence_delta,
+    );
+    let bound = t_bound.elapsed().as_secs_f64();
+    let solve = stages.solve_start.elapsed().as_secs_f64();
+    IrlSolution {
+        weights,
+        algorithm,
+        estimator: provenance.estimator,
+        gamma: provenance.gamma,
+        n_episodes,
+        total_steps: provenance.total_steps,
+        jacobian,
+        stderr,
+        covariance,
+        kept,
+        dropped,
+        diagnostics,
+        error_bound,
+        warnings,
+        timing: Timing {
+            load: None,
+            policy_fit: None,
+            gradient: stages.gradient,
+            solve,
+            preprocess: stages.preprocess,
+            bound,
+        },
+    }
+}
 /// Theorem 2 on the kept columns (docs/method.md §6), with the union bound over them.
 fn bound_on_kept(
     jacobian: &Mat<f64>,
@@ -730,40 +772,22 @@ impl<'a> GradientProblem<'a> {
             ));
         };
 
-        let t_bound = Instant::now();
-        let error_bound = bound_on_kept(
-            &jacobian,
-            covariance.as_deref(),
-            &kept,
+        Ok(finish(
+            (jacobian, stderr, covariance, warnings),
+            (algorithm, weights, kept, dropped, diagnostics),
+            Provenance {
+                estimator: None,
+                gamma: None,
+                total_steps: None,
+            },
             n_episodes,
             self.confidence_delta,
-        );
-        let bound = t_bound.elapsed().as_secs_f64();
-        let solve = t_solve.elapsed().as_secs_f64();
-        Ok(IrlSolution {
-            weights,
-            algorithm,
-            estimator: None,
-            gamma: None,
-            n_episodes,
-            total_steps: None,
-            jacobian,
-            stderr,
-            covariance,
-            kept,
-            dropped,
-            diagnostics,
-            error_bound,
-            warnings,
-            timing: Timing {
-                load: None,
-                policy_fit: None,
+            Stages {
                 gradient,
-                solve,
                 preprocess,
-                bound,
+                solve_start: t_solve,
             },
-        })
+        ))
     }
 }
 
