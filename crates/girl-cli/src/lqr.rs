@@ -62,7 +62,7 @@ impl Objectives {
 }
 
 #[derive(Args, Debug)]
-pub(crate) struct LqrSettings {
+pub(crate) struct LqrArgs {
     /// State (= action) dimension n; with the paper's objectives also their number q.
     #[arg(long)]
     pub(crate) dim: usize,
@@ -93,7 +93,7 @@ pub(crate) enum LqrCommand {
 #[derive(Args, Debug)]
 pub(crate) struct LqrExactArgs {
     #[command(flatten)]
-    pub(crate) lqr: LqrSettings,
+    pub(crate) lqr: LqrArgs,
     /// Diagonal gains k_1..k_n (a_j = k_j s_j), comma-separated.
     #[arg(
         long,
@@ -142,7 +142,7 @@ pub(crate) fn check_dim(dim: usize) -> CliResult<()> {
     Ok(())
 }
 
-impl LqrSettings {
+impl LqrArgs {
     /// Checks each option on its own, naming it: `--dim ≥ 1`, `--gamma` in `(0, 1]`, `--std`
     /// positive with a representable variance `std²`, `--s0` finite and small enough that the
     /// reward features `−(sᵀQ_i s + aᵀR_i a)` of the first state do not overflow.
@@ -194,7 +194,7 @@ pub(crate) fn check_initial_scale(flag: &str, value: f64, dim: usize) -> CliResu
 }
 
 pub(crate) fn build_lqr(
-    s: &LqrSettings,
+    s: &LqrArgs,
     objectives: Objectives,
     horizon: usize,
     initial: InitialState,
@@ -291,7 +291,7 @@ pub(crate) fn lqr_expert(a: &LqrExpertArgs) -> CliResult<()> {
     check_dim(a.dim)?;
     let objectives = Objectives::resolve(a.objectives, a.dim, a.weights.len());
     objectives.check_weights(&a.weights, a.dim)?;
-    let lqr_options = LqrSettings {
+    let lqr_options = LqrArgs {
         dim: a.dim,
         objectives: Some(objectives),
         gamma: a.gamma,

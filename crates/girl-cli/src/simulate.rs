@@ -13,7 +13,7 @@ use girl_mdp::formats::write_demonstrations_csv;
 use serde_json::{Value, json};
 
 use crate::common::{CliError, CliResult, Fnv1a, print_json_line, print_out, size_limit};
-use crate::lqr::{LqrSettings, Objectives, build_lqr, check_initial_scale};
+use crate::lqr::{LqrArgs, Objectives, build_lqr, check_initial_scale};
 use crate::mountain_car::SimulateMountainCarArgs;
 
 #[derive(Subcommand, Debug)]
@@ -31,7 +31,7 @@ pub(crate) enum SimulateCommand {
 #[derive(Args, Debug)]
 pub(crate) struct SimulateLqrArgs {
     #[command(flatten)]
-    pub(crate) lqr: LqrSettings,
+    pub(crate) lqr: LqrArgs,
     /// Expert weights on the simplex, comma-separated (one per objective: --dim entries for
     /// the paper's objectives, 2 for --objectives state-action).
     #[arg(
