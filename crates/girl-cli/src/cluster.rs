@@ -11,13 +11,13 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use girl_gradient::{CovarianceEstimator, EstimateOptions, GradientSamples};
-use girl_mdp::formats::{read_gradients_npy, read_gradients_npz};
+use girl_mdp::formats::{read_gradients_npy_with_limit, read_gradients_npz_with_limit};
 use girl_solve::{ClusteringResult, IntentionAgent, IntentionClustering};
 use serde::Serialize;
 
 use crate::common::{
     CliError, CliResult, load_demos, load_policy, parse_estimator, print_json, print_out,
-    resolve_gamma, warn,
+    resolve_gamma, size_limit, warn,
 };
 use crate::fit::parse_covariance;
 
@@ -76,7 +76,9 @@ struct ClusterRecord<'a> {
     version: &'static str,
 }
 
-/// Reads per-episode gradient samples `N × d × q` from a `.npz` (by extension) or `.npy` file.
+/// Reads per-episode gradient samples `N × d × q` from a `.npz` (by extension) or `.npy` file,
+/// within the run's memory limit (`--max-memory`): a larger file is an error before its values
+/// are decoded.
 pub(crate) fn load_gradients(path: &Path) -> CliResult<GradientSamples> {
     let name = path.display().to_string();
     let file = File::open(path).map_err(|source| CliError::Io {
@@ -87,9 +89,9 @@ pub(crate) fn load_gradients(path: &Path) -> CliResult<GradientSamples> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("npz"));
     let array = if is_npz {
-        read_gradients_npz(BufReader::new(file), &name)?
+        read_gradients_npz_with_limit(BufReader::new(file), &name, size_limit())?
     } else {
-        read_gradients_npy(BufReader::new(file), &name)?
+        read_gradients_npy_with_limit(BufReader::new(file), &name, size_limit())?
     };
     GradientSamples::from_ndq(array.n, array.d, array.q, array.values).map_err(|source| {
         CliError::Gradient {

@@ -462,3 +462,108 @@ fn cluster_from_demonstrations_and_policies() {
         "{loss} vs 2 × {t}"
     );
 }
+
+/// CRC-32 (IEEE, reflected, polynomial 0xEDB88320), bit by bit, for the zip writer below.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 == 1 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+/// A `.npz`: a zip archive with one stored (uncompressed) entry `name`, written by hand from
+/// the zip specification (local header, data, central directory, end record).
+fn npz_bytes(name: &str, data: &[u8]) -> Vec<u8> {
+    let (crc, size, n) = (crc32(data), data.len() as u32, name.len() as u16);
+    let mut out = Vec::new();
+    out.extend(0x0403_4b50u32.to_le_bytes());
+    for v in [20u16, 0, 0, 0, 0] {
+        out.extend(v.to_le_bytes()); // version, flags, method (stored), time, date
+    }
+    out.extend(crc.to_le_bytes());
+    out.extend(size.to_le_bytes());
+    out.extend(size.to_le_bytes());
+    out.extend(n.to_le_bytes());
+    out.extend(0u16.to_le_bytes());
+    out.extend(name.as_bytes());
+    out.extend(data);
+    let central = out.len() as u32;
+    out.extend(0x0201_4b50u32.to_le_bytes());
+    for v in [20u16, 20, 0, 0, 0, 0] {
+        out.extend(v.to_le_bytes()); // made by, needed, flags, method, time, date
+    }
+    out.extend(crc.to_le_bytes());
+    out.extend(size.to_le_bytes());
+    out.extend(size.to_le_bytes());
+    for v in [n, 0, 0, 0, 0] {
+        out.extend(v.to_le_bytes()); // name, extra, comment, disk, internal attributes
+    }
+    out.extend(0u32.to_le_bytes()); // external attributes
+    out.extend(0u32.to_le_bytes()); // offset of the local header
+    out.extend(name.as_bytes());
+    let central_size = out.len() as u32 - central;
+    out.extend(0x0605_4b50u32.to_le_bytes());
+    for v in [0u16, 0, 1, 1] {
+        out.extend(v.to_le_bytes());
+    }
+    out.extend(central_size.to_le_bytes());
+    out.extend(central.to_le_bytes());
+    out.extend(0u16.to_le_bytes());
+    out
+}
+
+/// `girl fit --gradients` and `girl cluster` read gradient files within `--max-memory`: a
+/// 20 × 3 × 2 array (1088 bytes as `.npy`, twice that once decoded) is refused under a 1 KiB
+/// limit with a message naming the flag, before anything is decoded, and read under 1 MiB;
+/// the same for the `.npz` form, whose declared entry size is checked.
+#[test]
+fn gradient_files_are_read_within_max_memory() {
+    let dir = scratch("max-memory");
+    let mut rng = Normal(11);
+    let values = planted_samples(&[0.5, 0.5], 3, 20, 0.1, &mut rng);
+    let npy = write_npy(&dir, "g.npy", &[20, 3, 2], &values);
+    let npz = dir.join("g.npz");
+    std::fs::write(&npz, npz_bytes("gradients.npy", &npy_bytes(&[20, 3, 2], &values))).unwrap();
+    let npz = npz.display().to_string();
+    for file in [&npy, &npz] {
+        let fit = |limit: &str| {
+            girl(&[
+                "fit",
+                "--gradients",
+                file,
+                "--solver",
+                "sigma-girl",
+                "--json",
+                "--max-memory",
+                limit,
+            ])
+        };
+        let cluster = |limit: &str| {
+            girl(&[
+                "cluster",
+                "--clusters",
+                "1",
+                "--gradients",
+                file,
+                file,
+                "--json",
+                "--max-memory",
+                limit,
+            ])
+        };
+        assert_fails(&fit("1K"), &["g.np", "limit", "--max-memory"]);
+        assert_fails(&cluster("1K"), &["g.np", "limit", "--max-memory"]);
+        let f = json(&fit("1M"));
+        assert!(f["weights"].as_array().is_some_and(|w| w.len() == 2), "{f}");
+        let c = json(&cluster("1M"));
+        assert_eq!(usize_list(&c["labels"]), vec![0, 0], "{c}");
+    }
+}
