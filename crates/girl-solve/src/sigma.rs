@@ -41,7 +41,8 @@ struct Factor {
 /// The Σ-GIRL objective of one agent on a set of kept features: `D̂` (`d × k`) and the
 /// covariance of `vec(D̂)`, with an optional relative ridge `κ`.
 ///
-/// `Σ(ω)` is formed from the blocks (`O(k²d²)`), and re-formed from the per-episode vectors
+/// `Σ(ω)` is formed from the blocks (`O(k²d²)`: the lower triangles of `Σ_rr` and
+/// `Σ_rs + Σ_sr`, `r < s`, stored packed), and re-formed from the per-episode vectors
 /// (`O(Nd²)`, no cancellation) when the covariance has a factored form (sample, Ledoit–Wolf) and
 /// the block sum cancels by more than a factor `1e4` (features that nearly cancel episode by
 /// episode); then it is equilibrated, `Σ̃ = SΣS` with `S = diag(Σ(ω))^{−1/2}` (`T` is
@@ -53,7 +54,12 @@ pub struct SigmaObjective {
     d: usize,
     k: usize,
     jacobian: Mat<f64>,
-    blocks: Mat<f64>,
+    /// Packed lower triangles (column-major, column `c` holding rows `c..d`) of `S_rr = Σ_rr`
+    /// and `S_rs = Σ_rs + Σ_sr` (`r < s`), pair `(r, s)` at `pair[r·k + s]·tri`,
+    /// `tri = d(d+1)/2`: `Σ(ω) = Σ_{r≤s} ω_rω_s S_rs`, half the work of the `k²` full blocks.
+    pairs: Vec<f64>,
+    /// Index of the pair `(min(r, s), max(r, s))` at `r·k + s`.
+    pair: Vec<usize>,
     /// `√(Σ_rr)_pp` at index `r·d + p`.
     block_sd: Vec<f64>,
     factor: Option<Factor>,
@@ -68,11 +74,11 @@ pub(crate) struct Scratch {
     g: Vec<f64>,
     z: Vec<f64>,
     scale: Vec<f64>,
-    wz: Vec<f64>,
-    y: Vec<f64>,
     xw: Mat<f64>,
     gram: Mat<f64>,
     u: Vec<f64>,
+    quad: Vec<f64>,
+    done: Vec<bool>,
 }
 
 impl Default for Scratch {
@@ -82,11 +88,11 @@ impl Default for Scratch {
             g: Vec::new(),
             z: Vec::new(),
             scale: Vec::new(),
-            wz: Vec::new(),
-            y: Vec::new(),
             xw: Mat::zeros(0, 0),
             gram: Mat::zeros(0, 0),
             u: Vec::new(),
+            quad: Vec::new(),
+            done: Vec::new(),
         }
     }
 }
@@ -152,13 +158,32 @@ impl SigmaObjective {
             }
         });
         let full = covariance.matrix();
-        let blocks = Mat::from_fn(d * k, d * k, |i, j| full[(column(i), column(j))]);
-        let block_sd = (0..d * k).map(|j| blocks[(j, j)].max(0.0).sqrt()).collect();
+        let entry = |i: usize, j: usize| full[(column(i), column(j))];
+        let tri = d * (d + 1) / 2;
+        let mut pair = vec![0; k * k];
+        let mut pairs = Vec::with_capacity(k * (k + 1) / 2 * tri);
+        for r in 0..k {
+            for s in r..k {
+                pair[r * k + s] = pairs.len() / tri;
+                pair[s * k + r] = pairs.len() / tri;
+                for c in 0..d {
+                    for p in c..d {
+                        pairs.push(if r == s {
+                            entry(r * d + p, r * d + c)
+                        } else {
+                            entry(r * d + p, s * d + c) + entry(s * d + p, r * d + c)
+                        });
+                    }
+                }
+            }
+        }
+        let block_sd = (0..d * k).map(|j| entry(j, j).max(0.0).sqrt()).collect();
         Ok(Self {
             d,
             k,
             jacobian: jac,
-            blocks,
+            pairs,
+            pair,
             block_sd,
             factor,
             cancellation_limit: CANCELLATION_LIMIT,
@@ -220,21 +245,26 @@ impl SigmaObjective {
                 }
             }
         }
+        // Lower triangle of Σ(ω) = Σ_{a≤b} ω_aω_b S_ab (the upper one is never read).
         s.sigma.clear();
         s.sigma.resize(d * d, 0.0);
-        let blocks = &self.blocks;
+        let tri = d * (d + 1) / 2;
         for (a, &wa) in w.iter().enumerate() {
-            for (b, &wb) in w.iter().enumerate() {
+            for (b, &wb) in w.iter().enumerate().skip(a) {
                 let c = wa * wb;
                 if c == 0.0 {
                     continue;
                 }
+                let packed = &self.pairs[self.pair[a * k + b] * tri..][..tri];
+                let mut start = 0;
                 for col in 0..d {
-                    let src = blocks.col(b * d + col);
-                    let dst = &mut s.sigma[col * d..(col + 1) * d];
-                    for (row, x) in dst.iter_mut().enumerate() {
-                        *x += c * src[a * d + row];
+                    let len = d - col;
+                    let src = &packed[start..start + len];
+                    let dst = &mut s.sigma[col * d + col..(col + 1) * d];
+                    for (x, &v) in dst.iter_mut().zip(src) {
+                        *x += c * v;
                     }
+                    start += len;
                 }
             }
         }
@@ -288,8 +318,12 @@ impl SigmaObjective {
             s.scale.push(1.0 / v.sqrt());
         }
         for col in 0..d {
-            for row in 0..d {
-                s.sigma[col * d + row] *= s.scale[row] * s.scale[col];
+            let sc = s.scale[col];
+            for (x, &sr) in s.sigma[col * d + col..(col + 1) * d]
+                .iter_mut()
+                .zip(&s.scale[col..])
+            {
+                *x *= sr * sc;
             }
             s.sigma[col * d + col] = 1.0 + self.ridge;
         }
@@ -316,36 +350,55 @@ impl SigmaObjective {
         let kappa = self.ridge;
         match factor {
             None => {
-                // y = M (ω ⊗ z): y[r·d + p] = Σ_s ω_s (Σ_rs z)_p.
-                s.wz.clear();
-                s.wz.resize(d * k, 0.0);
-                for (b, &wb) in w.iter().enumerate() {
-                    for p in 0..d {
-                        s.wz[b * d + p] = wb * s.z[p];
-                    }
-                }
-                s.y.clear();
-                s.y.resize(d * k, 0.0);
-                for j in 0..d * k {
-                    let c = s.wz[j];
-                    if c == 0.0 {
-                        continue;
-                    }
-                    for (yi, &m) in s.y.iter_mut().zip(blocks.col(j).iter()) {
-                        *yi += c * m;
+                // Q_ab = zᵀS_ab z for every pair with a non-zero weight on either side; then
+                // Σ_s ω_s zᵀΣ_rs z = ω_r Q_rr + ½ Σ_{s≠r} ω_s Q_rs (Σ_rs = Σ_srᵀ).
+                let tri = d * (d + 1) / 2;
+                let n_pairs = k * (k + 1) / 2;
+                s.quad.clear();
+                s.quad.resize(n_pairs, 0.0);
+                s.done.clear();
+                s.done.resize(n_pairs, false);
+                for a in 0..k {
+                    for b in a..k {
+                        let i = self.pair[a * k + b];
+                        if w[a] == 0.0 && w[b] == 0.0 || s.done[i] {
+                            continue;
+                        }
+                        s.done[i] = true;
+                        let packed = &self.pairs[i * tri..][..tri];
+                        let mut start = 0;
+                        let mut q = 0.0;
+                        for col in 0..d {
+                            let len = d - col;
+                            let zc = s.z[col];
+                            let v = dot(&packed[start..start + len], &s.z[col..]);
+                            q += zc * (2.0 * v - packed[start] * zc);
+                            start += len;
+                        }
+                        s.quad[i] = q;
                     }
                 }
                 for (r, gr) in grad.iter_mut().enumerate() {
-                    let mut dz = 0.0;
+                    let dz = (0..d).map(|p| self.jacobian[(p, r)] * s.z[p]).sum::<f64>();
                     let mut quad = 0.0;
+                    for (b, &wb) in w.iter().enumerate() {
+                        if wb != 0.0 {
+                            let qrb = s.quad[self.pair[r * k + b]];
+                            quad += if b == r { wb * qrb } else { 0.5 * wb * qrb };
+                        }
+                    }
                     let mut diag = 0.0;
-                    for p in 0..d {
-                        dz += self.jacobian[(p, r)] * s.z[p];
-                        quad += s.z[p] * s.y[r * d + p];
-                        if kappa > 0.0 {
-                            // (∂Σ/∂ω_r)_pp = 2 Σ_s ω_s (Σ_rs)_pp
-                            let dpp: f64 =
-                                (0..k).map(|b| w[b] * blocks[(r * d + p, b * d + p)]).sum();
+                    if kappa > 0.0 {
+                        for p in 0..d {
+                            // (∂Σ/∂ω_r)_pp = 2 Σ_b ω_b (Σ_rb)_pp
+                            // (p, p) is the first entry of packed column p.
+                            let at = d * p - p * p.saturating_sub(1) / 2;
+                            let dpp: f64 = (0..k)
+                                .map(|b| {
+                                    let v = self.pairs[self.pair[r * k + b] * tri + at];
+                                    if b == r { w[b] * v } else { 0.5 * w[b] * v }
+                                })
+                                .sum();
                             diag += s.z[p] * s.z[p] * dpp;
                         }
                     }
@@ -370,17 +423,12 @@ impl SigmaObjective {
                     let mut diag = 0.0;
                     for p in 0..d {
                         dz += self.jacobian[(p, r)] * s.z[p];
-                        let xr = x.col(r * d + p);
-                        let mut dot_u = 0.0;
-                        for (&v, &ui) in xr.iter().zip(&s.u) {
-                            dot_u += v * ui;
-                        }
-                        quad += s.z[p] * dot_u;
+                        let xr = x.col(r * d + p).try_as_col_major().expect("contiguous");
+                        let xr = xr.as_slice();
+                        quad += s.z[p] * dot(xr, &s.u);
                         if kappa > 0.0 {
-                            let mut dot_w = 0.0;
-                            for (&v, &xw) in xr.iter().zip(s.xw.col(p).iter()) {
-                                dot_w += v * xw;
-                            }
+                            let xw = s.xw.col(p).try_as_col_major().expect("contiguous");
+                            let dot_w = dot(xr, xw.as_slice());
                             // (∂Σ/∂ω_r)_pp = 2a (X_r)_{·p}·X(ω)_{·p} + 2bω_r
                             diag += s.z[p] * s.z[p] * (a * dot_w + b * w[r]);
                         }
@@ -396,42 +444,72 @@ impl SigmaObjective {
 /// In-place Cholesky `A = LLᵀ` of a column-major `n × n` matrix with unit-scale diagonal (lower
 /// triangle used and overwritten by `L`); `None` when a pivot is `≤ CHOLESKY_PIVOT_REL` or not
 /// finite.
+///
+/// Left-looking by columns: column `j` is updated by `a[j.., j] −= L[j, m]·L[j.., m]` for every
+/// `m < j`, contiguous multiply-adds the compiler vectorizes (the dot-product form, strided along
+/// rows, was most of an evaluation's time at `d = 50`). A fixed order: the result does not
+/// depend on the machine or the number of threads.
 fn cholesky_in_place(a: &mut [f64], n: usize) -> Option<()> {
     for j in 0..n {
-        let mut pivot = a[j * n + j];
+        let (left, right) = a.split_at_mut(j * n);
+        let col = &mut right[j..n];
         for m in 0..j {
-            pivot -= a[m * n + j] * a[m * n + j];
+            let lm = &left[m * n + j..m * n + n];
+            let ljm = lm[0];
+            if ljm != 0.0 {
+                for (x, &l) in col.iter_mut().zip(lm) {
+                    *x -= ljm * l;
+                }
+            }
         }
+        let pivot = col[0];
         if !(pivot > CHOLESKY_PIVOT_REL) {
             return None;
         }
         let ljj = pivot.sqrt();
-        a[j * n + j] = ljj;
-        for i in j + 1..n {
-            let mut v = a[j * n + i];
-            for m in 0..j {
-                v -= a[m * n + i] * a[m * n + j];
-            }
-            a[j * n + i] = v / ljj;
+        col[0] = ljj;
+        let inv = 1.0 / ljj;
+        for x in &mut col[1..] {
+            *x *= inv;
         }
     }
     Some(())
 }
 
-/// Solves `LLᵀx = b` in place (`L` from [`cholesky_in_place`]).
-fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
-    for i in 0..n {
-        let mut v = x[i];
-        for m in 0..i {
-            v -= l[m * n + i] * x[m];
+/// `Σ_i a_i b_i` with four partial sums (a fixed association, so deterministic, and not bound
+/// by the latency of one chain of additions).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        let (x, y) = (&a[4 * c..4 * c + 4], &b[4 * c..4 * c + 4]);
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
         }
-        x[i] = v / l[i * n + i];
+    }
+    let mut tail = 0.0;
+    for i in 4 * chunks..n {
+        tail += a[i] * b[i];
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// Solves `LLᵀx = b` in place (`L` from [`cholesky_in_place`]): forward substitution by columns
+/// (contiguous multiply-adds), back substitution by dot products along the columns of `L`.
+fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
+    for j in 0..n {
+        let xj = x[j] / l[j * n + j];
+        x[j] = xj;
+        if xj != 0.0 {
+            for (xi, &lij) in x[j + 1..n].iter_mut().zip(&l[j * n + j + 1..j * n + n]) {
+                *xi -= lij * xj;
+            }
+        }
     }
     for i in (0..n).rev() {
-        let mut v = x[i];
-        for m in i + 1..n {
-            v -= l[i * n + m] * x[m];
-        }
+        let v = x[i] - dot(&l[i * n + i + 1..i * n + n], &x[i + 1..n]);
         x[i] = v / l[i * n + i];
     }
 }
