@@ -531,7 +531,11 @@ fn gradient_files_are_read_within_max_memory() {
     let values = planted_samples(&[0.5, 0.5], 3, 20, 0.1, &mut rng);
     let npy = write_npy(&dir, "g.npy", &[20, 3, 2], &values);
     let npz = dir.join("g.npz");
-    std::fs::write(&npz, npz_bytes("gradients.npy", &npy_bytes(&[20, 3, 2], &values))).unwrap();
+    std::fs::write(
+        &npz,
+        npz_bytes("gradients.npy", &npy_bytes(&[20, 3, 2], &values)),
+    )
+    .unwrap();
     let npz = npz.display().to_string();
     for file in [&npy, &npz] {
         let fit = |limit: &str| {

@@ -260,6 +260,7 @@ impl Protocol for SigmaExperiment {
         out: &Path,
     ) -> Result<Outputs> {
         let rows = clustering_rows(c, cells);
+        let paired = paired_differences(c, cells);
         let calibration = calibration_rows(c, cells);
         let mut outputs = Outputs::default();
         outputs.write(out, "sigma_clustering.csv", &clustering_csv(&rows))?;
@@ -267,7 +268,7 @@ impl Protocol for SigmaExperiment {
         outputs
             .files
             .extend(clustering_figure(&rows, &out.join("sigma_clustering"))?);
-        outputs.section = report_section(c, &rows, &calibration);
+        outputs.section = report_section(c, &rows, &paired, &calibration);
         Ok(outputs)
     }
 }
@@ -566,6 +567,67 @@ fn clustering_rows(c: &SigmaConfig, cells: &[(&SigmaKey, &SigmaCell)]) -> Vec<Cl
     rows
 }
 
+/// Σ-GIRL EM's accuracy minus a baseline's, paired by repetition (both methods cluster the
+/// same agents' data in a repetition, so the difference removes the data's own variation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairedDifference {
+    /// Episodes per agent.
+    pub episodes: usize,
+    /// The baseline compared with Σ-GIRL EM.
+    pub baseline: Method,
+    /// Repetitions where both methods produced a clustering.
+    pub pairs: usize,
+    /// Mean difference of accuracies and its standard error.
+    pub difference: (f64, f64),
+}
+
+impl PairedDifference {
+    /// `+1` when Σ-GIRL EM is better by more than two standard errors, `−1` when worse by
+    /// more than two, `0` otherwise (including no pairs, or every difference zero).
+    pub fn sign(&self) -> i32 {
+        let (m, se) = self.difference;
+        if self.pairs < 2 || !m.is_finite() {
+            0
+        } else if m > 2.0 * se && m > 0.0 {
+            1
+        } else if m < -2.0 * se && m < 0.0 {
+            -1
+        } else {
+            0
+        }
+    }
+}
+
+fn paired_differences(c: &SigmaConfig, cells: &[(&SigmaKey, &SigmaCell)]) -> Vec<PairedDifference> {
+    let mut out = Vec::new();
+    for &n in &c.episodes {
+        for baseline in [Method::GirlEm, Method::PgirlKmeans] {
+            let accuracy = |scores: &[Scored], m: Method| {
+                scores
+                    .iter()
+                    .find(|s| s.episodes == n && s.method == m)
+                    .and_then(|s| s.accuracy)
+            };
+            let diffs: Vec<f64> = cells
+                .iter()
+                .filter_map(|(_, cell)| match cell {
+                    SigmaCell::Cluster { scores } => {
+                        Some(accuracy(scores, Method::SigmaEm)? - accuracy(scores, baseline)?)
+                    }
+                    _ => None,
+                })
+                .collect();
+            out.push(PairedDifference {
+                episodes: n,
+                baseline,
+                pairs: diffs.len(),
+                difference: summarize(&diffs).map_or((f64::NAN, f64::NAN), |s| (s.mean, s.se)),
+            });
+        }
+    }
+    out
+}
+
 /// One row of the calibration table.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationRow {
@@ -744,7 +806,12 @@ fn clustering_figure(rows: &[ClusteringRow], stem: &Path) -> Result<Vec<std::pat
     )
 }
 
-fn report_section(c: &SigmaConfig, rows: &[ClusteringRow], cal: &[CalibrationRow]) -> String {
+fn report_section(
+    c: &SigmaConfig,
+    rows: &[ClusteringRow],
+    paired: &[PairedDifference],
+    cal: &[CalibrationRow],
+) -> String {
     let mut s =
         String::from("## Σ-GIRL and multiple intentions (Ramponi et al., AISTATS 2020)\n\n");
     let _ = writeln!(
@@ -830,29 +897,68 @@ fn report_section(c: &SigmaConfig, rows: &[ClusteringRow], cal: &[CalibrationRow
         acc_at(Method::GirlEm, n0),
         acc_at(Method::PgirlKmeans, n0)
     );
-    let verdict = if earlier(sigma, girl) && earlier(sigma, kmeans) {
-        format!(
-            "**holds** here: Σ-GIRL EM clusters correctly from fewer episodes per agent than both \
-             GIRL-based alternatives ({at_smallest})"
-        )
-    } else if sigma.is_some() && !earlier(girl, sigma) && !earlier(kmeans, sigma) {
-        format!(
-            "is **not confirmed** here: Σ-GIRL EM clusters correctly from as few episodes as \
-             the best GIRL-based alternative, not from fewer ({at_smallest})"
-        )
+    s.push_str(
+        "\nΣ-GIRL EM's accuracy minus each baseline's, paired by repetition (mean ± s.e.; \
+         \"better\"/\"worse\" when beyond two standard errors):\n\n",
+    );
+    s.push_str("| N | Σ-GIRL EM − GIRL EM | Σ-GIRL EM − k-means on PGIRL |\n|---|---|---|\n");
+    let cell = |p: &PairedDifference| {
+        let tag = match p.sign() {
+            1 => " (better)",
+            -1 => " (worse)",
+            _ => "",
+        };
+        format!("{:+.3} ± {:.3}{tag}", p.difference.0, p.difference.1)
+    };
+    for &n in &c.episodes {
+        let of = |m: Method| {
+            paired
+                .iter()
+                .find(|p| p.episodes == n && p.baseline == m)
+                .map_or_else(String::new, cell)
+        };
+        let _ = writeln!(
+            s,
+            "| {n} | {} | {} |",
+            of(Method::GirlEm),
+            of(Method::PgirlKmeans)
+        );
+    }
+    // The claim holds only when Σ-GIRL EM is significantly better than each GIRL-based
+    // baseline at some N and significantly worse at none; a first N at which the mean accuracy
+    // crosses 0.99 alone is not evidence (the three methods may differ there by less than
+    // their standard errors).
+    let better = |m: Method| paired.iter().any(|p| p.baseline == m && p.sign() == 1);
+    let worse = paired.iter().any(|p| p.sign() == -1);
+    let threshold = if earlier(sigma, girl) && earlier(sigma, kmeans) {
+        " (the first N at which Σ-GIRL EM's mean accuracy reaches 0.99 is smaller than the \
+         baselines', but by margins within the standard errors)"
     } else {
+        ""
+    };
+    let verdict = if better(Method::GirlEm) && better(Method::PgirlKmeans) && !worse {
         format!(
-            "**does not hold** here: a GIRL-based clustering is correct from fewer episodes per \
-             agent than Σ-GIRL EM, or Σ-GIRL EM never is ({at_smallest}; mean accuracy over \
-             the grid: Σ-GIRL EM {:.3}, GIRL EM {:.3}, k-means on PGIRL {:.3})",
+            "**holds** here: Σ-GIRL EM is more accurate than both GIRL-based alternatives by \
+             more than two standard errors at some N, and less accurate at none ({at_smallest})"
+        )
+    } else if worse {
+        format!(
+            "**does not hold** here: at some N a GIRL-based clustering is more accurate than \
+             Σ-GIRL EM by more than two standard errors ({at_smallest}; mean accuracy over the \
+             grid: Σ-GIRL EM {:.3}, GIRL EM {:.3}, k-means on PGIRL {:.3})",
             mean_acc(Method::SigmaEm),
             mean_acc(Method::GirlEm),
             mean_acc(Method::PgirlKmeans)
         )
+    } else {
+        format!(
+            "is **not confirmed** here: at no N is Σ-GIRL EM more accurate than both GIRL-based \
+             alternatives by more than two standard errors{threshold} ({at_smallest})"
+        )
     };
     let _ = writeln!(
         s,
-        "The paper's claim (Σ-GIRL clusters correctly with fewer episodes than GIRL-based \
+        "\nThe paper's claim (Σ-GIRL clusters correctly with fewer episodes than GIRL-based \
          clustering) {verdict}.\n"
     );
     s.push_str(
@@ -938,6 +1044,77 @@ mod tests {
         // Binomial(200, 0.05): P(X ≤ 2) = 0.0023, P(X ≤ 3) = 0.0090; P(X ≥ 19) = 0.0058,
         // P(X ≥ 20) = 0.0027, so the 99 % interval is [3, 19].
         assert_eq!(binomial_interval(200, 0.05, 0.01), (3, 19));
+    }
+
+    /// The claim's evidence: a paired difference counts only beyond two standard errors, and
+    /// the report's verdict follows (identical accuracies: not confirmed; Σ-GIRL better than
+    /// both baselines at one N: holds; worse than one: does not hold).
+    #[test]
+    fn paired_differences_decide_the_verdict() {
+        let p = |m: f64, se: f64, pairs: usize| PairedDifference {
+            episodes: 5,
+            baseline: Method::GirlEm,
+            pairs,
+            difference: (m, se),
+        };
+        assert_eq!(p(0.1, 0.04, 20).sign(), 1);
+        assert_eq!(p(0.1, 0.06, 20).sign(), 0);
+        assert_eq!(p(-0.1, 0.04, 20).sign(), -1);
+        assert_eq!(p(0.0, 0.0, 20).sign(), 0);
+        assert_eq!(p(0.5, 0.0, 1).sign(), 0);
+
+        let c = SigmaConfig {
+            episodes: vec![5, 10],
+            repetitions: 3,
+            ..SigmaConfig::quick()
+        };
+        let cells_with = |acc: &dyn Fn(usize, Method, usize) -> f64| -> Vec<(SigmaKey, SigmaCell)> {
+            (0..3)
+                .map(|rep| {
+                    let scores = [5, 10]
+                        .into_iter()
+                        .flat_map(|n| Method::ALL.into_iter().map(move |m| (n, m)))
+                        .map(|(n, m)| Scored {
+                            episodes: n,
+                            method: m,
+                            accuracy: Some(acc(n, m, rep)),
+                            weight_error: Some(0.1),
+                            error: None,
+                        })
+                        .collect();
+                    (
+                        SigmaKey::Cluster { repetition: rep },
+                        SigmaCell::Cluster { scores },
+                    )
+                })
+                .collect()
+        };
+        let verdict = |cells: &[(SigmaKey, SigmaCell)]| {
+            let refs: Vec<(&SigmaKey, &SigmaCell)> = cells.iter().map(|(k, v)| (k, v)).collect();
+            let rows = clustering_rows(&c, &refs);
+            let paired = paired_differences(&c, &refs);
+            report_section(&c, &rows, &paired, &[])
+        };
+        let same = verdict(&cells_with(&|_, _, rep| 0.9 + 0.01 * rep as f64));
+        assert!(same.contains("is **not confirmed**"), "{same}");
+        let sigma_better = verdict(&cells_with(&|n, m, rep| {
+            let base = 0.6 + 0.01 * rep as f64;
+            if m == Method::SigmaEm && n == 5 {
+                base + 0.3
+            } else {
+                base
+            }
+        }));
+        assert!(sigma_better.contains("**holds**"), "{sigma_better}");
+        let sigma_worse = verdict(&cells_with(&|n, m, rep| {
+            let base = 0.6 + 0.01 * rep as f64;
+            if m == Method::GirlEm && n == 10 {
+                base + 0.3
+            } else {
+                base
+            }
+        }));
+        assert!(sigma_worse.contains("**does not hold**"), "{sigma_worse}");
     }
 
     #[test]

@@ -1143,12 +1143,21 @@ mod tests {
         }
     }
 
+    /// Interior and boundary points (zero weights: the pairs with both weights zero are
+    /// skipped, yet the gradient along a zero weight is needed by the projection).
     #[test]
     fn gradient_matches_central_differences_and_euler() {
-        for ridge in [0.0, 1e-2] {
+        let points = [
+            [0.1, 0.4, 0.2, 0.3],
+            [0.0, 0.6, 0.4, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+        ];
+        for (ridge, w) in [0.0, 1e-2]
+            .into_iter()
+            .flat_map(|r| points.iter().map(move |w| (r, *w)))
+        {
             let (jac, cov) = random_problem(5, 4, 11);
             let obj = SigmaObjective::new(jac.as_ref(), &cov, &[0, 1, 2, 3], ridge).unwrap();
-            let w = [0.1, 0.4, 0.2, 0.3];
             let (f, g) = obj.value_and_gradient(&w).unwrap();
             for r in 0..4 {
                 let h = 1e-6;
@@ -1193,25 +1202,26 @@ mod tests {
                     .unwrap()
                     .always_factored();
                 let b = SigmaObjective::new(mean.as_ref(), &blocks, &[0, 1, 2], ridge).unwrap();
-                let w = [0.2, 0.5, 0.3];
-                let (vf, gf) = f.value_and_gradient(&w).unwrap();
-                let (vb, gb) = b.value_and_gradient(&w).unwrap();
-                assert!((vf - vb).abs() < 1e-10 * vb, "{est} {ridge}: {vf} vs {vb}");
-                if ridge == 0.0 {
-                    assert!((vf - direct(&mean, &cov, &w)).abs() < 1e-10 * vf);
-                }
-                for r in 0..q {
-                    assert!((gf[r] - gb[r]).abs() < 1e-8 * (1.0 + gb[r].abs()));
-                    let h = 1e-6;
-                    let (mut wp, mut wm) = (w, w);
-                    wp[r] += h;
-                    wm[r] -= h;
-                    let fd = (f.value(&wp).unwrap() - f.value(&wm).unwrap()) / (2.0 * h);
-                    assert!(
-                        (fd - gf[r]).abs() < 1e-6 * (1.0 + gf[r].abs()) * vf.max(1.0),
-                        "{est} ridge {ridge} r {r}: fd {fd} vs {}",
-                        gf[r]
-                    );
+                for w in [[0.2, 0.5, 0.3], [0.0, 0.7, 0.3]] {
+                    let (vf, gf) = f.value_and_gradient(&w).unwrap();
+                    let (vb, gb) = b.value_and_gradient(&w).unwrap();
+                    assert!((vf - vb).abs() < 1e-10 * vb, "{est} {ridge}: {vf} vs {vb}");
+                    if ridge == 0.0 {
+                        assert!((vf - direct(&mean, &cov, &w)).abs() < 1e-10 * vf);
+                    }
+                    for r in 0..q {
+                        assert!((gf[r] - gb[r]).abs() < 1e-8 * (1.0 + gb[r].abs()));
+                        let h = 1e-6;
+                        let (mut wp, mut wm) = (w, w);
+                        wp[r] += h;
+                        wm[r] -= h;
+                        let fd = (f.value(&wp).unwrap() - f.value(&wm).unwrap()) / (2.0 * h);
+                        assert!(
+                            (fd - gf[r]).abs() < 1e-6 * (1.0 + gf[r].abs()) * vf.max(1.0),
+                            "{est} ridge {ridge} r {r}: fd {fd} vs {}",
+                            gf[r]
+                        );
+                    }
                 }
             }
         }
