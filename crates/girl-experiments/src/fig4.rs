@@ -273,6 +273,9 @@ pub struct MethodOutcome {
     pub lp_fallback: bool,
     /// PGIRL's selected vector had both signs and was clipped (§4 step 6).
     pub projected: bool,
+    /// PGIRL only: where the recovered reward puts its weight (the largest `|ω_c|`).
+    #[serde(default)]
+    pub weight_mass: Option<WeightMass>,
     /// The recovered reward weights (length 49 for state rewards, 150 for CSI, θ̄ for the
     /// classifier).
     pub reward_weights: Vec<f64>,
@@ -281,6 +284,50 @@ pub struct MethodOutcome {
     /// or `cells.jsonl` (read back as 0).
     #[serde(skip)]
     pub seconds: f64,
+}
+
+/// The RBF feature carrying the most weight of a recovered state reward, and how much the
+/// demonstrations visit it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WeightMass {
+    /// Feature index `c = 7·i_p + i_v` (docs/method.md §8.5).
+    pub feature: usize,
+    /// Its centre `(p, v)`.
+    pub centre: (f64, f64),
+    /// `|ω_c| / Σ|ω|`.
+    pub share: f64,
+    /// Its visitation `Σ_t φ_c(s_t)` over the budget's expert transitions.
+    pub visitation: f64,
+    /// The largest visitation of any feature over the same transitions, for scale.
+    pub max_visitation: f64,
+}
+
+impl WeightMass {
+    fn of(weights: &[f64], dataset: &girl_mdp::Dataset) -> Option<WeightMass> {
+        let total: f64 = weights.iter().map(|w| w.abs()).sum();
+        let (feature, w) = weights
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))?;
+        if !(total > 0.0) {
+            return None;
+        }
+        let q = dataset.feature_dim();
+        let mut visits = vec![0.0; q];
+        for row in dataset.features().chunks_exact(q) {
+            for (v, f) in visits.iter_mut().zip(row) {
+                *v += f;
+            }
+        }
+        let grid = |lo: f64, hi: f64, i: usize| lo + (hi - lo) * i as f64 / 6.0;
+        Some(WeightMass {
+            feature,
+            centre: (grid(-1.2, 0.6, feature / 7), grid(-0.07, 0.07, feature % 7)),
+            share: w.abs() / total,
+            visitation: visits.get(feature).copied().unwrap_or(0.0),
+            max_visitation: visits.iter().copied().fold(0.0, f64::max),
+        })
+    }
 }
 
 /// One budget of one repetition.
@@ -584,6 +631,7 @@ fn outcome(method: Fig4Method) -> MethodOutcome {
         gpomdp_fallback: false,
         lp_fallback: false,
         projected: false,
+        weight_mass: None,
         reward_weights: Vec::new(),
         seconds: 0.0,
     }
@@ -645,6 +693,7 @@ fn run_budget(
         out.gpomdp_fallback = gpomdp_fallback;
         out.lp_fallback = matches!(r.diagnostics.branch, Branch::MaxExpertValueFallback { .. });
         out.projected = r.diagnostics.projected;
+        out.weight_mass = WeightMass::of(&r.weights, dataset);
         let reward = LinearStateReward::new(reward_basis.clone(), r.weights.clone())?;
         solve_and_evaluate(data, cap, &reward, &mut out)?;
         out.reward_weights = r.weights;
@@ -920,31 +969,121 @@ pub fn write_outputs(results: &Fig4Results, out_dir: &Path) -> Result<Vec<PathBu
     Ok(paths)
 }
 
+/// Where each PGIRL reward puts its weight, per budget: the feature most often carrying the
+/// largest `|ω_c|` across repetitions, its centre, mean share and mean visitation against the
+/// most visited feature's.
+fn weight_mass_section(results: &Fig4Results) -> String {
+    let mut s = String::from(
+        "\n**Where the PGIRL rewards put their weight** (per budget: the RBF carrying the largest \
+         |ω_c| in most repetitions, its centre (p, v), the mean share |ω_c|/Σ|ω| and the mean \
+         visitation Σ_t φ_c(s_t) over the budget's expert transitions, against the most visited \
+         RBF's):\n\n",
+    );
+    for m in [Fig4Method::PgirlSparsest, Fig4Method::PgirlMaxExpertValue] {
+        let mut parts = Vec::new();
+        for &b in &results.grid.budgets {
+            let masses: Vec<WeightMass> = results
+                .cells
+                .iter()
+                .filter(|c| c.budget == b)
+                .flat_map(|c| c.methods.iter().filter(|o| o.method == m))
+                .filter_map(|o| o.weight_mass)
+                .collect();
+            let mut counts = std::collections::BTreeMap::new();
+            for w in &masses {
+                *counts.entry(w.feature).or_insert(0usize) += 1;
+            }
+            let Some((&feature, &count)) =
+                counts.iter().max_by_key(|(f, c)| (**c, usize::MAX - **f))
+            else {
+                continue;
+            };
+            let of: Vec<&WeightMass> = masses.iter().filter(|w| w.feature == feature).collect();
+            let mean = |f: &dyn Fn(&WeightMass) -> f64| {
+                of.iter().map(|w| f(w)).sum::<f64>() / of.len() as f64
+            };
+            let (p, v) = of[0].centre;
+            parts.push(format!(
+                "n = {b}: RBF {feature} at (p, v) = ({p:.1}, {v:.3}) in {count}/{}, share {:.0} %, \
+                 visitation {:.2} (most visited {:.1})",
+                masses.len(),
+                100.0 * mean(&|w| w.share),
+                mean(&|w| w.visitation),
+                mean(&|w| w.max_visitation),
+            ));
+        }
+        if !parts.is_empty() {
+            let _ = writeln!(s, "- {}: {}.", m.label(), parts.join("; "));
+        }
+    }
+    s
+}
+
+/// The budgets that count as "very few samples" in the verdict: one partial expert episode.
+pub const VERY_FEW_SAMPLES: usize = 30;
+
+/// ` [G k/R, GIRL k/R]` for a PGIRL row that ran a fallback, else empty.
+fn fallback_marker(r: &Fig4Row) -> String {
+    let mut parts = Vec::new();
+    if r.gpomdp_fallbacks > 0 {
+        parts.push(format!("G {}/{}", r.gpomdp_fallbacks, r.repetitions));
+    }
+    if r.lp_fallbacks > 0 {
+        parts.push(format!("GIRL {}/{}", r.lp_fallbacks, r.repetitions));
+    }
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!(" [{}]", parts.join(", "))
+    }
+}
+
 fn plot(results: &Fig4Results, stem: &Path) -> Result<Vec<PathBuf>> {
     use crate::plot::{LogPanel, PALETTE, Point, Series, write_log_panels};
     let budgets = &results.grid.budgets;
     let (lo, hi) = (budgets[0] as f64, *budgets.last().unwrap() as f64);
     let mut series = Vec::new();
     for (i, method) in Fig4Method::ALL.iter().enumerate() {
-        let points = budgets
+        let rows: Vec<&Fig4Row> = budgets
             .iter()
             .filter_map(|&b| results.row(method.name(), Some(b)))
-            .map(|r| Point {
-                x: r.budget.unwrap_or(0) as f64,
-                y: r.steps.mean,
-                err: r.steps.se,
-            })
             .collect();
+        let point = |r: &&Fig4Row| Point {
+            x: r.budget.unwrap_or(0) as f64,
+            y: r.steps.mean,
+            err: r.steps.se,
+        };
+        let fallback = |r: &&Fig4Row| r.gpomdp_fallbacks + r.lp_fallbacks > 0;
+        // Cells that ran a fallback are their own dashed series, named by what ran.
+        let fell: Vec<&Fig4Row> = rows.iter().copied().filter(|r| fallback(r)).collect();
+        if !fell.is_empty() {
+            let what = if fell.iter().any(|r| r.lp_fallbacks > 0) {
+                "G, GIRL fallback"
+            } else {
+                "G fallback"
+            };
+            series.push(Series {
+                label: format!("{} [{what}]", method.label()),
+                color: PALETTE[i],
+                dashed: true,
+                points: fell.iter().map(point).collect(),
+            });
+        }
         series.push(Series {
             label: method.label().into(),
             color: PALETTE[i],
             dashed: false,
-            points,
+            points: rows.iter().filter(|r| !fallback(r)).map(point).collect(),
         });
     }
     for (name, label, color) in [
         ("expert", "Expert", PALETTE[6]),
         ("random", "Random policy", PALETTE[7]),
+        (
+            "lspi-true-reward",
+            "LSPI on the true reward",
+            plotters::style::RGBColor(0, 150, 160),
+        ),
     ] {
         if let Some(r) = results.row(name, None) {
             series.push(Series {
@@ -1017,10 +1156,11 @@ pub fn report_section(results: &Fig4Results) -> String {
                 Some(r) => {
                     let _ = write!(
                         s,
-                        " {:.1} ± {:.1} ({:.0} %) |",
+                        " {:.1} ± {:.1} ({:.0} %){} |",
                         r.steps.mean,
                         r.steps.se,
-                        100.0 * r.success.mean
+                        100.0 * r.success.mean,
+                        fallback_marker(r)
                     );
                 }
                 None => s.push_str(" – |"),
@@ -1028,7 +1168,15 @@ pub fn report_section(results: &Fig4Results) -> String {
         }
         s.push('\n');
     }
-    s.push('\n');
+    let _ = writeln!(
+        s,
+        "\nA PGIRL cell reports what actually ran: **[G k/R]** = plain GPOMDP instead of GB in k \
+         of R repetitions (the budget holds fewer than 2 episodes, where GB's baseline is \
+         degenerate, docs/method.md §8.3); **[GIRL k/R]** = max expert value's LP was infeasible \
+         and GIRL's `min ‖Dω‖²` on the simplex chose the reward instead (§8.6). Unmarked PGIRL \
+         cells are GB with the named selection in every repetition. In the figure those cells \
+         are drawn as their own dashed series with a separate legend entry.\n"
+    );
     for (name, label) in [
         ("expert", "Expert (demonstrator, ε = 0.1)"),
         ("random", "Uniformly random policy"),
@@ -1076,8 +1224,36 @@ pub fn report_section(results: &Fig4Results) -> String {
         "\n**The paper's claim** (section \"Mountain Car\"): PGIRL (GB) outperforms the other \
          algorithms with very few samples and attains an intermediate value with more.\n"
     );
-    let small: Vec<usize> = g.budgets.iter().copied().filter(|&b| b <= 30).collect();
+    let small: Vec<usize> = g
+        .budgets
+        .iter()
+        .copied()
+        .filter(|&b| b <= VERY_FEW_SAMPLES)
+        .collect();
     let large: Vec<usize> = g.budgets.iter().copied().filter(|&b| b >= 100).collect();
+    let list = |bs: &[usize]| {
+        bs.iter()
+            .map(|b| format!("n = {b}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let _ = writeln!(
+        s,
+        "\"Very few samples\" is read as the budgets of at most {VERY_FEW_SAMPLES} transitions \
+         ({}: one partial expert episode), \"more\" as those of 100 or more ({}). A rank won \
+         in a cell that ran a fallback (marked above) is the fallback's, not the method's, and \
+         does not count as the method's win.\n",
+        if small.is_empty() {
+            "none in this grid".to_string()
+        } else {
+            list(&small)
+        },
+        if large.is_empty() {
+            "none in this grid".to_string()
+        } else {
+            list(&large)
+        },
+    );
     let rank = |b: usize, m: Fig4Method| -> Option<(usize, usize)> {
         let mine = results.row(m.name(), Some(b))?.steps.mean;
         let others: Vec<f64> = Fig4Method::ALL
@@ -1090,19 +1266,39 @@ pub fn report_section(results: &Fig4Results) -> String {
             others.len() + 1,
         ))
     };
+    let fell_back = |b: usize, m: Fig4Method| {
+        results
+            .row(m.name(), Some(b))
+            .is_some_and(|r| r.gpomdp_fallbacks + r.lp_fallbacks > 0)
+    };
     for m in [Fig4Method::PgirlMaxExpertValue, Fig4Method::PgirlSparsest] {
         let describe = |bs: &[usize]| -> String {
             bs.iter()
-                .filter_map(|&b| rank(b, m).map(|(r, n)| format!("n = {b}: rank {r} of {n}")))
+                .filter_map(|&b| {
+                    rank(b, m).map(|(r, n)| {
+                        let row = results.row(m.name(), Some(b));
+                        format!(
+                            "n = {b}: rank {r} of {n}{}",
+                            if fell_back(b, m) {
+                                format!(
+                                    " (through a fallback{}: not counted)",
+                                    row.map(fallback_marker).unwrap_or_default()
+                                )
+                            } else {
+                                String::new()
+                            }
+                        )
+                    })
+                })
                 .collect::<Vec<_>>()
                 .join("; ")
         };
         let best_small = small
             .iter()
-            .all(|&b| rank(b, m).is_some_and(|(r, _)| r == 1));
+            .all(|&b| !fell_back(b, m) && rank(b, m).is_some_and(|(r, _)| r == 1));
         let intermediate = large
             .iter()
-            .all(|&b| rank(b, m).is_some_and(|(r, n)| r > 1 && r < n));
+            .all(|&b| !fell_back(b, m) && rank(b, m).is_some_and(|(r, n)| r > 1 && r < n));
         let _ = writeln!(
             s,
             "- {} (fewest steps = rank 1 among it and the four baselines): {}{}. \
@@ -1130,6 +1326,7 @@ pub fn report_section(results: &Fig4Results) -> String {
             },
         );
     }
+    s.push_str(&weight_mass_section(results));
     let _ = writeln!(
         s,
         "\n**Reference: the docs/method.md §8 prototype (measured before this implementation, 20 \

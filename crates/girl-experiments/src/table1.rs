@@ -250,6 +250,22 @@ pub struct Table1Run {
     /// Why the search stopped (paper-faithful GIRL only), e.g. `StepTolerance`.
     #[serde(default)]
     pub termination: Option<String>,
+    /// Evaluations until the returned objective value was first reached (paper-faithful GIRL
+    /// only): the cost of the answer; `evaluations` includes the restarts that confirmed it.
+    #[serde(default)]
+    pub evaluations_to_best: Option<usize>,
+    /// COBYLA restarts from the best point (paper-faithful GIRL only).
+    #[serde(default)]
+    pub restarts: Option<usize>,
+    /// The Frank–Wolfe gap at `ω̂` (paper-faithful GIRL only; `girl_solve::StartReport::
+    /// first_order_gap`): a bound on `C(ω̂) − min C`.
+    #[serde(default)]
+    pub first_order_gap: Option<f64>,
+    /// `C(ω̂) = ½‖ĝ(ω̂)‖²` by the search's own estimator pass (paper-faithful GIRL) or at the
+    /// QP's weights by the same pass (fast GIRL), untimed: the two are compared when the QP's
+    /// minimizer is not unique.
+    #[serde(default)]
+    pub objective: Option<f64>,
     /// Why it failed.
     pub failure: Option<String>,
 }
@@ -284,29 +300,43 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
         for &estimator in &cfg.estimators {
             for &algorithm in &cfg.algorithms {
                 let start = Instant::now();
-                let (result, evaluations, cap_hit, termination) = match algorithm {
+                let mut extra = SearchRecord::default();
+                let result = match algorithm {
                     Algorithm::Pgirl | Algorithm::Girl => {
-                        let r = jacobian(estimator, &prefix, &policy, gamma)
+                        jacobian(estimator, &prefix, &policy, gamma)
                             .map_err(|e| e.to_string())
-                            .and_then(|d| solve(algorithm, &d, &prefix));
-                        (r, None, None, None)
+                            .and_then(|d| solve(algorithm, &d, &prefix))
                     }
                     Algorithm::GirlPaper => {
                         match GeneralGirl::new(estimator, gamma)
                             .max_evaluations(cfg.max_evaluations)
                             .solve(&prefix, &policy, &LinearReward::of(&prefix))
                         {
-                            Ok(r) => (
-                                Ok(r.weights),
-                                Some(r.diagnostics.evaluations),
-                                Some(r.diagnostics.cap_hit),
-                                Some(format!("{:?}", r.diagnostics.termination)),
-                            ),
-                            Err(e) => (Err(e.to_string()), None, None, None),
+                            Ok(r) => {
+                                let d = &r.diagnostics;
+                                extra = SearchRecord {
+                                    evaluations: Some(d.evaluations),
+                                    cap_hit: Some(d.cap_hit),
+                                    termination: Some(format!("{:?}", d.termination)),
+                                    evaluations_to_best: Some(d.evaluations_to_best),
+                                    restarts: Some(d.starts.iter().map(|s| s.restarts).sum()),
+                                    first_order_gap: d.first_order_gap,
+                                    objective: Some(r.objective),
+                                };
+                                Ok(r.weights)
+                            }
+                            Err(e) => Err(e.to_string()),
                         }
                     }
                 };
                 let seconds = start.elapsed().as_secs_f64();
+                if let (Algorithm::Girl, Ok(w)) = (algorithm, &result) {
+                    // Untimed: the QP's weights scored by the paper-faithful search's objective.
+                    extra.objective = GeneralGirl::new(estimator, gamma)
+                        .objective(&prefix, &policy, &LinearReward::of(&prefix), w)
+                        .ok()
+                        .map(|(c, _)| c);
+                }
                 runs.push(match result {
                     Ok(weights) => Table1Run {
                         episodes: n,
@@ -315,9 +345,13 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
                         seconds,
                         error: Some(linf(&weights, &cfg.weights)),
                         weights: Some(weights),
-                        evaluations,
-                        cap_hit,
-                        termination,
+                        evaluations: extra.evaluations,
+                        cap_hit: extra.cap_hit,
+                        termination: extra.termination,
+                        evaluations_to_best: extra.evaluations_to_best,
+                        restarts: extra.restarts,
+                        first_order_gap: extra.first_order_gap,
+                        objective: extra.objective,
                         failure: None,
                     },
                     Err(f) => Table1Run {
@@ -330,6 +364,10 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
                         evaluations: None,
                         cap_hit: None,
                         termination: None,
+                        evaluations_to_best: None,
+                        restarts: None,
+                        first_order_gap: None,
+                        objective: None,
                         failure: Some(f),
                     },
                 });
@@ -341,6 +379,18 @@ pub fn run_cell(cfg: &Table1Config, master: u64, k: usize) -> Result<Table1Cell>
         load_average,
         runs,
     })
+}
+
+/// The search's diagnostics of one run (paper-faithful GIRL), and the objective.
+#[derive(Default)]
+struct SearchRecord {
+    evaluations: Option<usize>,
+    cap_hit: Option<bool>,
+    termination: Option<String>,
+    evaluations_to_best: Option<usize>,
+    restarts: Option<usize>,
+    first_order_gap: Option<f64>,
+    objective: Option<f64>,
 }
 
 /// One entry of Table 1.
@@ -372,6 +422,12 @@ pub struct Table1Row {
     pub runs_over_paper_cap: usize,
     /// Runs that hit the evaluation cap.
     pub cap_hits: usize,
+    /// Runs that ended on the stall rule (`girl_solve::SearchTermination::Stalled`).
+    pub stalled: usize,
+    /// Median evaluations until the returned objective value was first reached.
+    pub median_evaluations_to_best: Option<f64>,
+    /// The largest Frank–Wolfe gap at the returned weights (a bound on `C(ω̂) − min C`).
+    pub max_first_order_gap: Option<f64>,
     /// Median seconds per evaluation (paper-faithful GIRL).
     pub median_s_per_evaluation: Option<f64>,
     /// Mean `L∞` error of the weights.
@@ -381,6 +437,9 @@ pub struct Table1Row {
     pub max_gap_to_fast: Option<f64>,
     /// Paper-faithful GIRL only: runs within 1e-6 of the fast mode.
     pub runs_matching_fast: usize,
+    /// Paper-faithful GIRL only: the largest `(C(ω_paper) − C(ω_fast))/C(ω_fast)`, both by the
+    /// search's own estimator pass (negative: the search ended below the QP's point).
+    pub max_objective_excess: Option<f64>,
 }
 
 /// Aggregates the cells.
@@ -409,6 +468,23 @@ pub fn aggregate(cfg: &Table1Config, cells: &[&Table1Cell]) -> Vec<Table1Row> {
                     .filter_map(|r| r.evaluations.map(|e| r.seconds / e.max(1) as f64))
                     .collect();
                 let errs: Vec<f64> = ok.iter().filter_map(|r| r.error).collect();
+                let excess: Vec<f64> = if algorithm == Algorithm::GirlPaper {
+                    cells
+                        .iter()
+                        .filter_map(|c| {
+                            let find = |a: Algorithm| {
+                                c.runs.iter().find(|r| {
+                                    r.episodes == n && r.estimator == estimator && r.algorithm == a
+                                })
+                            };
+                            let paper = find(Algorithm::GirlPaper)?.objective?;
+                            let fast = find(Algorithm::Girl)?.objective?;
+                            Some((paper - fast) / fast.abs().max(f64::MIN_POSITIVE))
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                };
                 let gaps: Vec<f64> = if algorithm == Algorithm::GirlPaper {
                     cells
                         .iter()
@@ -443,10 +519,25 @@ pub fn aggregate(cfg: &Table1Config, cells: &[&Table1Cell]) -> Vec<Table1Row> {
                         .filter(|e| **e > PAPER_MAX_EVALUATIONS as f64)
                         .count(),
                     cap_hits: ok.iter().filter(|r| r.cap_hit == Some(true)).count(),
+                    stalled: ok
+                        .iter()
+                        .filter(|r| r.termination.as_deref() == Some("Stalled"))
+                        .count(),
+                    median_evaluations_to_best: summarize(
+                        &ok.iter()
+                            .filter_map(|r| r.evaluations_to_best.map(|e| e as f64))
+                            .collect::<Vec<_>>(),
+                    )
+                    .map(|s| s.median),
+                    max_first_order_gap: ok
+                        .iter()
+                        .filter_map(|r| r.first_order_gap)
+                        .reduce(f64::max),
                     median_s_per_evaluation: summarize(&per_eval).map(|s| s.median),
                     mean_error: summarize(&errs).map(|s| s.mean),
                     max_gap_to_fast: summarize(&gaps).map(|s| s.max),
                     runs_matching_fast: gaps.iter().filter(|g| **g <= 1e-6).count(),
+                    max_objective_excess: excess.iter().copied().reduce(f64::max),
                 });
             }
         }
@@ -457,13 +548,13 @@ pub fn aggregate(cfg: &Table1Config, cells: &[&Table1Cell]) -> Vec<Table1Row> {
 /// `table1.csv`: our times and, in separate columns, the paper's.
 pub fn to_csv(rows: &[Table1Row]) -> String {
     let mut s = String::from(
-        "episodes,estimator,algorithm,runs,failures,median_s,mean_s,sd_s,mean_evaluations,median_evaluations,max_evaluations,runs_over_500_evaluations,cap_hits,median_s_per_evaluation,mean_linf_error,max_linf_gap_to_fast_girl,runs_within_1e-6_of_fast_girl,paper_mean_s,paper_sd_s\n",
+        "episodes,estimator,algorithm,runs,failures,median_s,mean_s,sd_s,mean_evaluations,median_evaluations,max_evaluations,runs_over_500_evaluations,cap_hits,median_s_per_evaluation,mean_linf_error,max_linf_gap_to_fast_girl,runs_within_1e-6_of_fast_girl,stalled,median_evaluations_to_best,max_first_order_gap,paper_mean_s,paper_sd_s\n",
     );
     for r in rows {
         let paper = paper_time(r.algorithm, r.episodes, r.estimator);
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.episodes,
             r.estimator.short_name(),
             r.algorithm.name(),
@@ -481,6 +572,9 @@ pub fn to_csv(rows: &[Table1Row]) -> String {
             csv_num(r.mean_error),
             csv_num(r.max_gap_to_fast),
             r.runs_matching_fast,
+            r.stalled,
+            csv_num(r.median_evaluations_to_best),
+            csv_num(r.max_first_order_gap),
             csv_num(paper.map(|p| p.0)),
             csv_num(paper.map(|p| p.1)),
         );
@@ -491,20 +585,28 @@ pub fn to_csv(rows: &[Table1Row]) -> String {
 /// `table1_runs.csv`: every timed run.
 pub fn runs_csv(cells: &[&Table1Cell]) -> String {
     let mut s = String::from(
-        "dataset,episodes,estimator,algorithm,seconds,evaluations,cap_hit,termination,linf_error,failure\n",
+        "dataset,episodes,estimator,algorithm,seconds,evaluations,evaluations_to_best,restarts,cap_hit,termination,first_order_gap,objective,linf_error,failure\n",
     );
     for (k, c) in cells.iter().enumerate() {
         for r in &c.runs {
             let _ = writeln!(
                 s,
-                "{k},{},{},{},{},{},{},{},{},{}",
+                "{k},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.episodes,
                 r.estimator.short_name(),
                 r.algorithm.name(),
                 csv_num(Some(r.seconds)),
                 r.evaluations.map(|e| e.to_string()).unwrap_or_default(),
+                r.evaluations_to_best
+                    .map(|e| e.to_string())
+                    .unwrap_or_default(),
+                r.restarts.map(|e| e.to_string()).unwrap_or_default(),
                 r.cap_hit.map(|e| e.to_string()).unwrap_or_default(),
                 r.termination.as_deref().unwrap_or_default(),
+                r.first_order_gap
+                    .map(|g| format!("{g:e}"))
+                    .unwrap_or_default(),
+                r.objective.map(|g| format!("{g:e}")).unwrap_or_default(),
                 csv_num(r.error),
                 r.failure
                     .as_deref()
@@ -645,8 +747,8 @@ pub fn report_section(
     let has = |a| cfg.algorithms.contains(&a);
     s.push_str(
         "| N | estimator | PGIRL median | PGIRL mean ± sd | **paper** PGIRL | paper-faithful GIRL \
-         median | mean ± sd | evaluations median / max (runs > 500) | time per evaluation | **paper** GIRL |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+         median | mean ± sd | evaluations median / max (runs > 500) | evaluations to best, median | time per evaluation | **paper** GIRL |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for &n in &cfg.episodes {
         for &e in &cfg.estimators {
@@ -659,7 +761,7 @@ pub fn report_section(
             };
             let _ = writeln!(
                 s,
-                "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 e.paper_label(),
                 fmt_s(p.and_then(|r| r.median_s)),
                 fmt_mean_sd(p.and_then(|r| r.mean_s), p.and_then(|r| r.sd_s)),
@@ -671,6 +773,9 @@ pub fn report_section(
                         "{m:.0} / {x:.0} ({})",
                         g.map_or(0, |r| r.runs_over_paper_cap)
                     ))
+                    .unwrap_or_else(|| "n/a".into()),
+                g.and_then(|r| r.median_evaluations_to_best)
+                    .map(|m| format!("{m:.0}"))
                     .unwrap_or_else(|| "n/a".into()),
                 fmt_s(g.and_then(|r| r.median_s_per_evaluation)),
                 paper(Algorithm::GirlPaper),
@@ -777,9 +882,12 @@ pub fn report_section(
             worst.episodes,
             worst.estimator.paper_label(),
             if matching < total {
-                ": in the other runs the search stopped away from the QP's optimum, where \
-                 docs/method.md §5.5 expects agreement to 1e-6 whenever it stopped before the \
-                 cap: **not confirmed**"
+                ": the other runs stopped by the search's own rules (not the cap) at weights \
+                 farther than 1e-6 from the QP's, with objectives above the QP's by the relative \
+                 excess given below: COBYLA's linear models approach an ill-conditioned \
+                 quadratic's interior minimum slowly, and restarts stopped lowering the objective \
+                 by 1e-13 relative before the weights were within 1e-6; docs/method.md §5.5 \
+                 expects 1e-6: **not confirmed** for those runs"
             } else {
                 ": **confirmed** (docs/method.md §5.5)"
             }
@@ -798,18 +906,37 @@ pub fn report_section(
             .iter()
             .filter_map(|r| r.max_evaluations)
             .fold(0.0f64, f64::max);
+        let stalled: usize = paper.iter().map(|r| r.stalled).sum();
+        let fw = paper
+            .iter()
+            .filter_map(|r| r.max_first_order_gap)
+            .fold(0.0f64, f64::max);
+        let excess = paper
+            .iter()
+            .filter_map(|r| r.max_objective_excess)
+            .fold(f64::NEG_INFINITY, f64::max);
         let _ = writeln!(
             s,
-            "Convergence: {cap} of {runs} paper-faithful GIRL runs hit the cap of {} evaluations \
-             ({}); the most evaluations any run used was {most:.0}; {over} runs needed more than \
-             the paper's 500, and would have been stopped short under its cap. {failures} runs \
-             failed.",
+            "Convergence: {cap} of {runs} paper-faithful GIRL runs hit the cap of {} evaluations, \
+             {stalled} ended on the stall rule and the other {} on COBYLA's step tolerance \
+             confirmed by a restart (docs/method.md §5.3: each COBYLA run is limited to a window \
+             of 1000 evaluations and restarted from its end point with a fresh trust radius until \
+             a restart no longer lowers the best objective by 1e-13 relative); the most \
+             evaluations any run used was {most:.0}; {over} runs needed more than the paper's 500, \
+             and would have been stopped short under its cap. The evaluations column counts \
+             every evaluation, those that confirmed the end point included; the median number \
+             until the returned value was first reached is in `table1.csv` \
+             (`median_evaluations_to_best`). First-order certificate (the Frank–Wolfe gap \
+             `∇C(ω̂)ᵀω̂ − min_j ∂C/∂ω_j`, a bound on `C(ω̂) − min C`): at most {fw:.2e}; the search's \
+             objective exceeds the QP's, scored by the same estimator pass, by at most {} \
+             (relative). {failures} runs failed.",
             cfg.max_evaluations,
-            if cap == 0 {
-                "every run stopped on COBYLA's step tolerance"
+            runs.saturating_sub(cap + stalled),
+            if excess.is_finite() {
+                format!("{excess:.1e}")
             } else {
-                "the other runs stopped on COBYLA's step tolerance"
-            }
+                "n/a".to_string()
+            },
         );
     } else if failures > 0 {
         let _ = writeln!(s, "{failures} runs failed.");

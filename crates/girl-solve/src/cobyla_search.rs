@@ -37,12 +37,16 @@ pub(crate) struct CobylaOutcome {
     /// `f(x)` as COBYLA reports it.
     pub fx: f64,
     pub evaluations: usize,
+    /// The evaluation (1-based) at which the lowest value seen was first reached.
+    pub evaluations_to_best: usize,
     pub termination: SearchTermination,
 }
 
 struct State<F> {
     f: F,
     evaluations: usize,
+    best: f64,
+    best_at: usize,
     error: Option<SolveError>,
 }
 
@@ -57,6 +61,8 @@ where
     let state = RefCell::new(State {
         f,
         evaluations: 0,
+        best: f64::INFINITY,
+        best_at: 0,
         error: None,
     });
     let objective = |x: &[f64], _: &mut ()| -> f64 {
@@ -66,7 +72,13 @@ where
         }
         s.evaluations += 1;
         match (s.f)(x) {
-            Ok(v) if v.is_finite() => v,
+            Ok(v) if v.is_finite() => {
+                if v < s.best {
+                    s.best = v;
+                    s.best_at = s.evaluations;
+                }
+                v
+            }
             Ok(_) => {
                 s.error = Some(SolveError::NonFinite {
                     what: "GIRL objective",
@@ -140,6 +152,7 @@ where
         x,
         fx,
         evaluations: s.evaluations,
+        evaluations_to_best: s.best_at,
         termination,
     })
 }

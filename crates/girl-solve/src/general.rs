@@ -300,6 +300,11 @@ pub enum SearchTermination {
     /// COBYLA: rounding errors stopped progress before a tolerance was met (NLopt's
     /// `ROUNDOFF_LIMITED`); the point is the best found, flagged as not converged.
     RoundoffLimited,
+    /// COBYLA with restarts ([`GeneralGirl::stall_window`]): a whole window of evaluations,
+    /// restarted from the best point with a fresh trust radius, brought no decrease of the best
+    /// objective beyond [`GeneralGirl::stall_ftol`]. Fires where COBYLA cycles without
+    /// shrinking its trust radius, e.g. at a vertex optimum `ω = e_j`.
+    Stalled,
 }
 
 impl SearchTermination {
@@ -310,6 +315,7 @@ impl SearchTermination {
             SearchTermination::Converged
                 | SearchTermination::StepTolerance
                 | SearchTermination::ObjectiveTolerance
+                | SearchTermination::Stalled
         )
     }
 }
@@ -360,11 +366,21 @@ pub struct StartReport {
     pub objective: f64,
     /// Objective evaluations used by this start.
     pub evaluations: usize,
-    /// Nelder–Mead restarts from the projected best point (see [`GeneralGirl::restart`]); 0
-    /// for COBYLA.
+    /// Evaluations of this start until its lowest objective value was first reached (COBYLA;
+    /// for Nelder–Mead the same as `evaluations`): the cost of the answer, `evaluations` minus
+    /// this being the cost of confirming it.
+    pub evaluations_to_best: usize,
+    /// Restarts from the best point (see [`GeneralGirl::restart`]).
     pub restarts: usize,
     /// Why it stopped.
     pub termination: SearchTermination,
+    /// The first-order optimality certificate at `weights` (simplex and box domains; `None`
+    /// unconstrained): the Frank–Wolfe duality gap `max_{v ∈ domain} ∇C(ω)ᵀ(ω − v)`, which is
+    /// `≥ 0`, is 0 exactly at a stationary point, and for a reward affine in `ω` (convex `C`)
+    /// bounds the suboptimality, `C(ω) − min C ≤ gap`. On the simplex
+    /// `gap = ∇Cᵀω − min_j ∂C/∂ω_j`. Computed after the search from `∇C = ĝᵀ ∂ĝ/∂ω`
+    /// ([`GeneralGirl::objective_gradient`]); the search itself never uses it.
+    pub first_order_gap: Option<f64>,
 }
 
 /// Diagnostics of a paper-faithful GIRL solve.
@@ -375,6 +391,11 @@ pub struct GeneralGirlDiagnostics {
     pub optimizer: Optimizer,
     /// Total objective evaluations (estimator passes) over all starts.
     pub evaluations: usize,
+    /// Evaluations until the returned objective value was first reached: those of the starts
+    /// before the best one plus the best start's [`StartReport::evaluations_to_best`].
+    pub evaluations_to_best: usize,
+    /// The best start's [`StartReport::first_order_gap`].
+    pub first_order_gap: Option<f64>,
     /// Whether the best start stopped at the evaluation cap.
     pub cap_hit: bool,
     /// Why the best start stopped.
@@ -434,8 +455,14 @@ pub struct GeneralGirl {
     starts: Option<usize>,
     seed: u64,
     restart: bool,
+    stall_window: Option<usize>,
+    stall_ftol: f64,
     outside_penalty: bool,
 }
+
+/// Default relative decrease of the best objective that counts as progress for the COBYLA
+/// restart and stall rules ([`GeneralGirl::stall_ftol`]).
+pub const COBYLA_STALL_FTOL: f64 = 1e-13;
 
 impl GeneralGirl {
     /// Defaults of docs/method.md §5.3: simplex domain, COBYLA with `ω_q` eliminated,
@@ -457,6 +484,8 @@ impl GeneralGirl {
             starts: None,
             seed: MULTI_START_SEED,
             restart: true,
+            stall_window: None,
+            stall_ftol: COBYLA_STALL_FTOL,
             outside_penalty: true,
         }
     }
@@ -520,7 +549,19 @@ impl GeneralGirl {
         self
     }
 
-    /// Nelder–Mead only. Restart rule (default on). When the spread test of docs/method.md §5 fires, Nelder–Mead is
+    /// Restart rule (default on), for both optimizers.
+    ///
+    /// COBYLA: each run is limited to [`stall_window`](Self::stall_window) evaluations; when a
+    /// run ends (its step tolerance, or the window), COBYLA is restarted from its end point with
+    /// a fresh trust radius `ρ_beg`, the standard remedy for a trust region that has stopped
+    /// shrinking (cycling) or has shrunk before the model was accurate (stalling). The search
+    /// has converged ([`SearchTermination::StepTolerance`]) when a run that stopped on its step
+    /// tolerance is followed by a restart that lowers the best `C` by no more than
+    /// [`stall_ftol`](Self::stall_ftol) (relative); it has stalled
+    /// ([`SearchTermination::Stalled`]) when a whole window brings no such decrease. Every run
+    /// counts against the same evaluation cap. Off: one COBYLA run up to the cap.
+    ///
+    /// Nelder–Mead: when the spread test of docs/method.md §5 fires, Nelder–Mead is
     /// restarted from the mapped best point `map(z_best)` (for the simplex: the projected
     /// weights) with fresh initial steps; the search has converged only when a restart brings
     /// no decrease of `C_best` beyond the spread tolerance. Evaluations count against the same
@@ -537,6 +578,22 @@ impl GeneralGirl {
     /// switches off give the literal §5 search.
     pub fn restart(mut self, on: bool) -> Self {
         self.restart = on;
+        self
+    }
+
+    /// COBYLA only: evaluations per run of the restart rule (see [`restart`](Self::restart)).
+    /// Default `200·(n + 1)`, `n` the number of variables COBYLA works on (`q − 1` on the
+    /// simplex with `ω_q` eliminated): a window within which a converging run is expected to
+    /// finish (Table 1's 5-D runs: see docs/method.md §10, D7).
+    pub fn stall_window(mut self, n: usize) -> Self {
+        self.stall_window = Some(n);
+        self
+    }
+
+    /// COBYLA only: the relative decrease `f_best − f_new > stall_ftol·|f_best|` that counts as
+    /// progress for the restart and stall rules. Default [`COBYLA_STALL_FTOL`].
+    pub fn stall_ftol(mut self, tol: f64) -> Self {
+        self.stall_ftol = tol;
         self
     }
 
@@ -582,7 +639,21 @@ impl GeneralGirl {
                 ),
             ));
         }
-        for (name, tol) in [("xtol_rel", self.xtol_rel), ("ftol_rel", self.ftol_rel)] {
+        if let Some(w) = self.stall_window
+            && w < q + 2
+        {
+            return Err(SolveError::InvalidParameter(
+                girl_mdp::InvalidParameter::without_value(
+                    "stall_window",
+                    format!("must be at least q + 2 = {}", q + 2),
+                ),
+            ));
+        }
+        for (name, tol) in [
+            ("xtol_rel", self.xtol_rel),
+            ("ftol_rel", self.ftol_rel),
+            ("stall_ftol", self.stall_ftol),
+        ] {
             if !(tol.is_finite() && tol >= 0.0) {
                 return Err(SolveError::InvalidParameter(
                     girl_mdp::InvalidParameter::new(name, tol, "must be finite and >= 0"),
@@ -740,13 +811,16 @@ impl GeneralGirl {
             let weights = self.domain.map(&outcome.x);
             let (objective, grad) =
                 self.evaluate(&mut ws, &mut g, data, policy, reward, &weights)?;
+            let first_order_gap = self.first_order_gap(data, policy, reward, &weights)?;
             reports.push(StartReport {
                 start: z0,
                 weights,
                 objective,
                 evaluations: outcome.evaluations,
+                evaluations_to_best: outcome.evaluations_to_best,
                 restarts: outcome.restarts,
                 termination: outcome.termination,
+                first_order_gap,
             });
             let idx = reports.len() - 1;
             let better = match &best {
@@ -759,6 +833,8 @@ impl GeneralGirl {
         }
         let (b, gradient) = best.expect("at least one start");
         let r = &reports[b];
+        let evaluations_to_best =
+            reports[..b].iter().map(|s| s.evaluations).sum::<usize>() + r.evaluations_to_best;
         Ok(GeneralGirlResult {
             weights: r.weights.clone(),
             objective: r.objective,
@@ -766,6 +842,8 @@ impl GeneralGirl {
             diagnostics: GeneralGirlDiagnostics {
                 optimizer: self.optimizer,
                 evaluations: reports.iter().map(|s| s.evaluations).sum(),
+                evaluations_to_best,
+                first_order_gap: r.first_order_gap,
                 cap_hit: r.termination == SearchTermination::EvaluationCap,
                 termination: r.termination,
                 starts: reports,
@@ -775,50 +853,134 @@ impl GeneralGirl {
 }
 
 impl GeneralGirl {
-    /// One COBYLA run from `x0` (see [`Optimizer::Cobyla`] and [`SimplexConstraints`]).
+    /// The Frank–Wolfe gap at `omega` (see [`StartReport::first_order_gap`]).
+    fn first_order_gap<P, R>(
+        &self,
+        data: &Dataset,
+        policy: &P,
+        reward: &R,
+        omega: &[f64],
+    ) -> Result<Option<f64>>
+    where
+        P: DifferentiablePolicy + ?Sized,
+        R: ParametricReward + ?Sized,
+    {
+        if self.domain == Domain::Unconstrained {
+            return Ok(None);
+        }
+        let (_, grad) = self.objective_gradient(data, policy, reward, omega)?;
+        Ok(Some(frank_wolfe_gap(&self.domain, &grad, omega)))
+    }
+
+    /// COBYLA from `x0` with the restart and stall rules of [`GeneralGirl::restart`] (see
+    /// [`Optimizer::Cobyla`] and [`SimplexConstraints`]).
     fn cobyla(&self, f: &mut dyn FnMut(&[f64]) -> Result<f64>, x0: &[f64]) -> Result<NmOutcome> {
         let q = x0.len();
         let eliminate = self.domain == Domain::Simplex
             && self.simplex_constraints == SimplexConstraints::Eliminated
             && q > 1;
-        // With elimination COBYLA works on y = ω_1..ω_{q−1}, ω_q = 1 − Σy.
-        let lift = |y: &[f64]| -> Vec<f64> {
-            let mut w = y.to_vec();
-            if eliminate {
-                w.push(1.0 - y.iter().sum::<f64>());
-            }
-            w
+        let n = if eliminate { q - 1 } else { q };
+        let window = if self.restart {
+            self.stall_window.unwrap_or(200 * (n + 1))
+        } else {
+            self.max_evaluations
         };
-        let start = if eliminate { &x0[..q - 1] } else { x0 };
-        let mut problem = self.domain.cobyla_problem(
-            start,
-            self.initial_step,
-            self.xtol_rel,
-            self.ftol_rel,
-            self.max_evaluations,
-        );
-        if eliminate {
-            problem.bounds = vec![(0.0, 1.0); q - 1];
-            problem.constraints = vec![LinearInequality {
-                a: vec![-1.0; q - 1],
-                b: 1.0,
-            }];
-        }
-        let out = crate::cobyla_search::minimize(|y: &[f64]| f(&lift(y)), &problem)?;
+        // The full ω (or point of the domain) between runs.
+        let mut w = x0.to_vec();
+        let mut fx = f64::INFINITY;
+        let mut evaluations = 0usize;
+        let mut evaluations_to_best = 0usize;
+        let mut restarts = 0usize;
+        // How the previous run stopped, if on its own tolerance (not the window).
+        let mut previous: Option<SearchTermination> = None;
+        let termination = loop {
+            let budget = window.min(self.max_evaluations - evaluations);
+            // With elimination COBYLA works on y = ω_1..ω_{q−1}, ω_q = 1 − Σy.
+            let lift = |y: &[f64]| -> Vec<f64> {
+                let mut v = y.to_vec();
+                if eliminate {
+                    v.push(1.0 - y.iter().sum::<f64>());
+                }
+                v
+            };
+            let y0 = if eliminate { &w[..q - 1] } else { &w[..] };
+            let mut problem = self.domain.cobyla_problem(
+                y0,
+                self.initial_step,
+                self.xtol_rel,
+                self.ftol_rel,
+                budget,
+            );
+            if eliminate {
+                problem.bounds = vec![(0.0, 1.0); q - 1];
+                problem.constraints = vec![LinearInequality {
+                    a: vec![-1.0; q - 1],
+                    b: 1.0,
+                }];
+            }
+            let out = crate::cobyla_search::minimize(|y: &[f64]| f(&lift(y)), &problem)?;
+            let progress = !fx.is_finite() || fx - out.fx > self.stall_ftol * fx.abs();
+            if out.fx < fx {
+                evaluations_to_best = evaluations + out.evaluations_to_best;
+                fx = out.fx;
+                w = lift(&out.x);
+            }
+            evaluations += out.evaluations;
+            let window_ended = out.termination == SearchTermination::EvaluationCap;
+            if !self.restart {
+                break out.termination;
+            }
+            if window_ended && evaluations >= self.max_evaluations {
+                break SearchTermination::EvaluationCap;
+            }
+            if !progress {
+                // A restart (or a whole window) brought nothing: converged if this run or the
+                // one before stopped on its tolerance at this value, else stalled.
+                break match (window_ended, previous) {
+                    (false, _) => out.termination,
+                    (true, Some(t)) => t,
+                    (true, None) => SearchTermination::Stalled,
+                };
+            }
+            if self.max_evaluations - evaluations < n + 2 {
+                break SearchTermination::EvaluationCap;
+            }
+            previous = (!window_ended).then_some(out.termination);
+            restarts += 1;
+        };
         Ok(NmOutcome {
-            x: lift(&out.x),
-            fx: out.fx,
-            evaluations: out.evaluations,
-            restarts: 0,
-            termination: out.termination,
+            x: w,
+            fx,
+            evaluations,
+            evaluations_to_best,
+            restarts,
+            termination,
         })
     }
+}
+
+/// `max_{v ∈ domain} gᵀ(ω − v)` for the simplex (`gᵀω − min_j g_j`) and the box
+/// (`Σ_j g_j ω_j − min(g_j l_j, g_j u_j)`); 0 unconstrained (not used there).
+fn frank_wolfe_gap(domain: &Domain, g: &[f64], omega: &[f64]) -> f64 {
+    let at: f64 = g.iter().zip(omega).map(|(a, b)| a * b).sum();
+    let best_vertex = match domain {
+        Domain::Simplex => g.iter().copied().fold(f64::INFINITY, f64::min),
+        Domain::Box { lower, upper } => g
+            .iter()
+            .zip(lower.iter().zip(upper))
+            .map(|(gi, (l, u))| (gi * l).min(gi * u))
+            .sum(),
+        Domain::Unconstrained => return 0.0,
+    };
+    // Rounding can make it slightly negative at an exact optimum.
+    (at - best_vertex).max(0.0)
 }
 
 struct NmOutcome {
     x: Vec<f64>,
     fx: f64,
     evaluations: usize,
+    evaluations_to_best: usize,
     restarts: usize,
     termination: SearchTermination,
 }
@@ -853,6 +1015,7 @@ where
         let again = nelder_mead(f, &map(&out.x), step, remaining, tol)?;
         let improved = out.fx - again.fx > tol * again.fx.abs().max(1.0);
         out.evaluations += again.evaluations;
+        out.evaluations_to_best = out.evaluations;
         out.restarts += 1;
         if again.fx < out.fx {
             out.x = again.x;
@@ -971,6 +1134,7 @@ where
         x: pts[0].clone(),
         fx: vals[0],
         evaluations: evals,
+        evaluations_to_best: evals,
         restarts: 0,
         termination,
     })
@@ -979,6 +1143,70 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `C(ω) = ½‖Aω‖²` on the 3-simplex with columns `a_1 = (1, 0)`, `a_2 = (2, 0)`,
+    /// `a_3 = (1.5, 1)`: `∇C(e_1) = Aᵀa_1 = (1, 2, 1.5)`, smallest at `j = 1`, so the unique
+    /// minimizer is the vertex `e_1` (Frank–Wolfe gap 0 there, `C* = ½`).
+    fn vertex_quadratic(w: &[f64]) -> f64 {
+        let (x, y) = (w[0] + 2.0 * w[1] + 1.5 * w[2], w[2]);
+        0.5 * (x * x + y * y)
+    }
+
+    #[test]
+    fn cobyla_with_restarts_stops_at_a_vertex_optimum() {
+        let girl = GeneralGirl::new(Estimator::Gpomdp, 0.9);
+        let mut evals = 0;
+        let mut f = |w: &[f64]| -> Result<f64> {
+            evals += 1;
+            Ok(vertex_quadratic(w))
+        };
+        let out = girl.cobyla(&mut f, &[1.0 / 3.0; 3]).unwrap();
+        assert!(out.termination.converged(), "{:?}", out.termination);
+        assert_ne!(out.termination, SearchTermination::EvaluationCap);
+        assert!(out.evaluations < DEFAULT_MAX_EVALUATIONS);
+        assert_eq!(out.evaluations, evals);
+        assert!(out.evaluations_to_best <= out.evaluations);
+        assert!((out.x[0] - 1.0).abs() < 1e-9, "{:?}", out.x);
+        assert!((out.fx - 0.5).abs() < 1e-9);
+        // The certificate: ∇C = AᵀAω; 0 at e_1, and at the centre ≥ C(centre) − C*.
+        let grad = |w: &[f64]| {
+            let (x, y) = (w[0] + 2.0 * w[1] + 1.5 * w[2], w[2]);
+            vec![x, 2.0 * x, 1.5 * x + y]
+        };
+        assert!(frank_wolfe_gap(&Domain::Simplex, &grad(&out.x), &out.x) < 1e-8);
+        let c = [1.0 / 3.0; 3];
+        let gap = frank_wolfe_gap(&Domain::Simplex, &grad(&c), &c);
+        assert!(gap >= vertex_quadratic(&c) - 0.5, "{gap}");
+    }
+
+    #[test]
+    fn cobyla_stall_rule_fires_on_a_flat_objective() {
+        // A constant objective: no run ever improves, COBYLA's own rules may or may not fire;
+        // either way the search must stop long before the cap, by a rule, not the cap.
+        let girl = GeneralGirl::new(Estimator::Gpomdp, 0.9).stall_window(50);
+        let mut f = |_w: &[f64]| -> Result<f64> { Ok(1.0) };
+        let out = girl.cobyla(&mut f, &[0.25; 4]).unwrap();
+        assert!(out.termination.converged(), "{:?}", out.termination);
+        assert!(out.evaluations <= 100, "{}", out.evaluations);
+        // Without restarts the same search is one run up to the cap.
+        let single = GeneralGirl::new(Estimator::Gpomdp, 0.9)
+            .restart(false)
+            .max_evaluations(300);
+        let out = single.cobyla(&mut f, &[0.25; 4]).unwrap();
+        assert_eq!(out.restarts, 0);
+        assert!(out.evaluations <= 300);
+    }
+
+    #[test]
+    fn frank_wolfe_gap_on_the_box() {
+        let d = Domain::Box {
+            lower: vec![0.0, -1.0],
+            upper: vec![1.0, 2.0],
+        };
+        // g = (1, −1) at ω = (0.5, 0): the best vertex is (0, 2), gap = gᵀ(ω − v) = 0.5 + 2.
+        assert!((frank_wolfe_gap(&d, &[1.0, -1.0], &[0.5, 0.0]) - 2.5).abs() < 1e-15);
+        assert_eq!(frank_wolfe_gap(&d, &[1.0, -1.0], &[0.0, 2.0]), 0.0);
+    }
 
     #[test]
     fn nelder_mead_minimizes_a_quadratic() {

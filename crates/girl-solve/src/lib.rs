@@ -68,9 +68,9 @@ pub use cluster::{
 };
 pub use error::SolveError;
 pub use general::{
-    COBYLA_FTOL_REL, COBYLA_XTOL_REL, DEFAULT_MAX_EVALUATIONS, Domain, GeneralGirl,
-    GeneralGirlDiagnostics, GeneralGirlResult, LinearReward, MULTI_START_SEED, Optimizer,
-    ParametricReward, SearchTermination, SimplexConstraints, StartReport,
+    COBYLA_FTOL_REL, COBYLA_STALL_FTOL, COBYLA_XTOL_REL, DEFAULT_MAX_EVALUATIONS, Domain,
+    GeneralGirl, GeneralGirlDiagnostics, GeneralGirlResult, LinearReward, MULTI_START_SEED,
+    Optimizer, ParametricReward, SearchTermination, SimplexConstraints, StartReport,
 };
 pub use girl::{Girl, GirlDiagnostics, GirlNorm, GirlResult, GirlTermination};
 pub use linalg::RANK_EPS;
