@@ -1392,6 +1392,21 @@ mod tests {
         assert_eq!(cells_csv(&a), cells_csv(&b));
         let report = report_section(&a);
         assert!(report.contains("## Fig. 4") && report.contains("PGIRL"));
+        // What ran is in the table: n = 10 is plain GPOMDP in both repetitions, so both PGIRL
+        // rows carry the marker there and its rank is not counted as a win.
+        assert!(report.contains("[G 2/2"), "{report}");
+        assert!(report.contains("\"Very few samples\" is read as"), "{report}");
+        assert!(!report.contains("Best with very few samples: **yes**"), "{report}");
+        assert!(report.contains("Where the PGIRL rewards put their weight"));
+        // The weight record points at the largest |ω_c| with the visitation it claims.
+        for c in &a.cells {
+            let m = &c.methods[0];
+            let w = m.weight_mass.expect("PGIRL records its weight mass");
+            let top = m.reward_weights.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            assert_eq!(m.reward_weights[w.feature].abs(), top);
+            assert!(w.visitation >= 0.0 && w.visitation <= w.max_visitation);
+            assert!(w.share > 0.0 && w.share <= 1.0);
+        }
         assert_eq!(summary_csv(&a).lines().count(), 1 + 6 * 2 + 3);
         let dir = std::env::temp_dir().join(format!("girl-fig4-test-{}", std::process::id()));
         let paths = write_outputs(&a, &dir).unwrap();
@@ -1399,6 +1414,9 @@ mod tests {
         for p in &paths {
             assert!(std::fs::metadata(p).unwrap().len() > 0, "{p:?}");
         }
+        let svg = std::fs::read_to_string(dir.join("fig4.svg")).unwrap();
+        assert!(svg.contains("LSPI on the true reward"), "legend lacks the LSPI line");
+        assert!(svg.contains("[G fallback]") || svg.contains("[G, GIRL fallback]"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -7,9 +7,14 @@
 //! through the `cobyla` crate) with the domain as constraints. On the simplex `Σω = 1` is met by
 //! parametrization, `ω_q = 1 − Σ_{i<q} ω_i`, and `ω ≥ 0` by the bounds `ω_i ∈ [0, 1]` (`i < q`)
 //! and the linear inequality `1 − Σ_{i<q} ω_i ≥ 0` ([`SimplexConstraints`]). Started at the
-//! centre of the domain with trust radius 0.1, stopped by NLopt's relative step rule
-//! (`xtol_rel = 1e-10`: the trust radius has shrunk to `1e-10·0.1`) or after 20 000 evaluations
-//! per start; NLopt's `ftol_rel` is available and off by default (see [`COBYLA_FTOL_REL`]).
+//! centre of the domain with trust radius 0.1; one run stops by NLopt's relative step rule
+//! (`xtol_rel = 1e-10`: the trust radius has shrunk to `1e-10·0.1`) or at a window of
+//! evaluations, and is restarted from its end point with a fresh trust radius until a restart no
+//! longer lowers the best objective ([`GeneralGirl::restart`]: converged, or
+//! [`SearchTermination::Stalled`]), within 20 000 evaluations per start; NLopt's `ftol_rel` is
+//! available and off by default (see [`COBYLA_FTOL_REL`]). Each start reports the Frank–Wolfe
+//! gap at its end point ([`StartReport::first_order_gap`]), a first-order optimality
+//! certificate computed after the search.
 //!
 //! [`Optimizer::NelderMead`] is the earlier search: Nelder–Mead on `z ∈ R^q` with
 //! `ω = map(z)` (the exact Euclidean projection onto the simplex for the simplex domain), initial

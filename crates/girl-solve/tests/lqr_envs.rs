@@ -356,6 +356,16 @@ fn cobyla_converges_to_the_qp_optimum_on_table1_data() {
                 );
                 assert!(diag.termination.converged(), "{seed} {n} {est:?}");
                 assert!(!diag.cap_hit);
+                assert!(diag.evaluations_to_best <= diag.evaluations);
+                // The Frank–Wolfe certificate bounds the suboptimality against the QP's
+                // optimum (C convex): C(ω̂) − C* ≤ gap, up to the two routes' rounding.
+                let fw = diag.first_order_gap.expect("simplex: certificate reported");
+                assert!(fw >= 0.0);
+                assert!(
+                    slow.objective - fast.objective <= fw + 1e-9 * fast.objective,
+                    "{seed} {n} {est:?}: excess {} > gap {fw}",
+                    slow.objective - fast.objective
+                );
                 assert!(gap < 1e-6, "{seed} {n} {est:?}: {gap}");
                 assert!((slow.weights.iter().sum::<f64>() - 1.0).abs() < 1e-12);
                 assert!(slow.weights.iter().all(|v| *v >= 0.0));
