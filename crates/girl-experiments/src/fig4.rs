@@ -1395,8 +1395,14 @@ mod tests {
         // What ran is in the table: n = 10 is plain GPOMDP in both repetitions, so both PGIRL
         // rows carry the marker there and its rank is not counted as a win.
         assert!(report.contains("[G 2/2"), "{report}");
-        assert!(report.contains("\"Very few samples\" is read as"), "{report}");
-        assert!(!report.contains("Best with very few samples: **yes**"), "{report}");
+        assert!(
+            report.contains("\"Very few samples\" is read as"),
+            "{report}"
+        );
+        assert!(
+            !report.contains("Best with very few samples: **yes**"),
+            "{report}"
+        );
         assert!(report.contains("Where the PGIRL rewards put their weight"));
         // The weight record points at the largest |ω_c| with the visitation it claims.
         for c in &a.cells {
@@ -1415,7 +1421,10 @@ mod tests {
             assert!(std::fs::metadata(p).unwrap().len() > 0, "{p:?}");
         }
         let svg = std::fs::read_to_string(dir.join("fig4.svg")).unwrap();
-        assert!(svg.contains("LSPI on the true reward"), "legend lacks the LSPI line");
+        assert!(
+            svg.contains("LSPI on the true reward"),
+            "legend lacks the LSPI line"
+        );
         assert!(svg.contains("[G fallback]") || svg.contains("[G, GIRL fallback]"));
         let _ = std::fs::remove_dir_all(&dir);
     }
