@@ -1016,6 +1016,22 @@ fn weight_mass_section(results: &Fig4Results) -> String {
             let _ = writeln!(s, "- {}: {}.", m.label(), parts.join("; "));
         }
     }
+    s.push_str(
+        "\nReading: a weight on an RBF the demonstrations never visit (visitation ≈ 0) is not \
+         learned from them: such a column of D is ≈ 0, so a reward concentrated there has zero \
+         policy gradient trivially, and both the sparsest member and GIRL's `min ‖Dω‖²` (the \
+         fallback at n ≤ 30) end on it. Which unvisited RBF wins is decided by the tiny norms \
+         of those near-zero columns, not by the expert. At (0.6, 0.07) the RBF sits in the goal \
+         region (p ≥ 0.5 with v ≥ 0 ends the episode), so LSPI on it drives to the goal and \
+         the cell scores well by coincidence; at (0.6, −0.07) it sits where the car cannot be \
+         without having reached the goal first, so LSPI chases an unreachable state and the \
+         policy does worse than random (which reaches the goal by chance). This is why the \
+         sparsest member collapses at every n ≥ 30, and why our n = 10 max-expert-value cell \
+         (the GIRL fallback on plain GPOMDP) differs from the prototype's 249 steps: with one \
+         partial episode of 10 transitions the fallback's choice among unvisited RBFs is \
+         arbitrary with respect to the demonstrations (ours lands on the goal-region RBF in \
+         most repetitions), so neither number measures the method.\n",
+    );
     s
 }
 
