@@ -108,3 +108,17 @@ def test_threads_run_fits_concurrently_with_identical_results(demos):
     for r in results:
         np.testing.assert_array_equal(r.jacobian, ref.jacobian)
         np.testing.assert_array_equal(r.covariances, ref.covariances)
+
+
+def test_policies_carry_every_float_exactly():
+    """A policy's numbers survive the trip into the library and back to the last bit (Python's
+    float repr is the shortest text that round-trips): the parser is correctly rounded, as the
+    `girl` command's, whichever crates the extension was built with."""
+    rng = np.random.default_rng(3)
+    # Random doubles over many binades, plus the value that a one-ulp parser got wrong.
+    theta = np.concatenate([rng.standard_normal(500) * 10.0 ** rng.integers(-12, 12, 500),
+                            [-0.48795424430893597, 5e-324, 1.7976931348623157e308]])
+    spec = {"kind": "gaussian", "basis": {"kind": "linear"},
+            "covariance": [[1.0]], "theta": theta.tolist()}
+    back = girl.Policy(spec).to_dict()["theta"]
+    assert np.array(back).tobytes() == theta.tobytes()

@@ -73,16 +73,7 @@ def test_arrays_written_by_numpy_savez_round_trip(tmp_path, cli):
     )
     result = girl.jacobian(*demo_args(demos), sim["policy"], gamma=0.95, estimator="gb",
                            terminal=demos["terminal"])
-    ours = result.to_dict()
-    assert {k: v for k, v in ours.items() if k not in ("jacobian", "stderr", "covariance")} == \
-        {k: v for k, v in record.items() if k not in ("jacobian", "stderr", "covariance")}
-    # Known gap: on this input the command and the extension differ in the last bits (relative
-    # 1e-15, identical datasets: read_demos of the file gives the in-memory result exactly), a
-    # sign that the estimator's summation order depends on something outside the data (e.g.
-    # buffer alignment in the matrix products). Until that is fixed, compare to 1e-12.
-    for key in ("jacobian", "stderr", "covariance"):
-        np.testing.assert_allclose(np.array(ours[key]), np.array(record[key]), rtol=1e-12,
-                                   atol=0, err_msg=key)
+    assert_same_json(result.to_dict(), record)
     np.testing.assert_array_equal(
         girl.jacobian(*demo_args(back), sim["policy"], gamma=0.95, estimator="gb").jacobian,
         result.jacobian,
