@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use girl_gradient::{CovarianceEstimator, EstimateOptions, GradientSamples};
 use girl_mdp::formats::{read_gradients_npy_with_limit, read_gradients_npz_with_limit};
+use girl_solve::record::ClusterRecord;
 use girl_solve::{ClusteringResult, IntentionAgent, IntentionClustering};
-use serde::Serialize;
 
 use crate::common::{
     CliError, CliResult, load_demos, load_policy, parse_estimator, print_json, print_out,
@@ -62,18 +62,6 @@ pub(crate) struct ClusterArgs {
     /// Print the clustering record (JSON) on stdout.
     #[arg(long)]
     pub(crate) json: bool,
-}
-
-/// The record of `girl cluster --json` (docs/formats.md): the library's clustering (`labels`,
-/// `assignments`, `weights`, `loss`, `iterations`, `termination`, `restarts`, `warnings`) with
-/// the agents in the order given.
-#[derive(Serialize)]
-struct ClusterRecord<'a> {
-    agents: &'a [String],
-    covariance: &'static str,
-    #[serde(flatten)]
-    result: &'a ClusteringResult,
-    version: &'static str,
 }
 
 /// Reads per-episode gradient samples `N × d × q` from a `.npz` (by extension) or `.npy` file,
@@ -201,12 +189,7 @@ pub(crate) fn cluster_command(a: &ClusterArgs) -> CliResult<()> {
         warn(w);
     }
     if a.json {
-        print_json(&ClusterRecord {
-            agents: &names,
-            covariance: covariance.name(),
-            result: &result,
-            version: env!("CARGO_PKG_VERSION"),
-        })
+        print_json(&ClusterRecord::new(&names, covariance, &result))
     } else {
         print_out(&describe(&result, &names, covariance))
     }

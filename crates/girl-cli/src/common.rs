@@ -450,25 +450,14 @@ fn check_against_meta(demos: &Path, data: &Dataset, hash: Fnv1a, bytes: u64) -> 
     })
 }
 
-/// Where the discount came from (`gamma_source` in the JSON records).
-#[derive(Debug, Clone, Serialize, PartialEq)]
-#[serde(rename_all = "snake_case")]
-pub(crate) enum GammaSource {
-    /// `--gamma`.
-    Flag,
-    /// `gamma` in the `meta.json` next to the demonstrations.
-    MetaJson,
-    /// The `.npz`'s scalar `gamma`.
-    Npz,
-}
+pub(crate) use girl_solve::record::GammaSource;
 
-impl GammaSource {
-    pub(crate) fn describe(&self) -> &'static str {
-        match self {
-            GammaSource::Flag => "from --gamma",
-            GammaSource::MetaJson => "from meta.json",
-            GammaSource::Npz => "from the .npz",
-        }
+/// Where the discount came from, in words (`from --gamma`, ...).
+pub(crate) fn describe_gamma_source(source: GammaSource) -> &'static str {
+    match source {
+        GammaSource::Flag => "from --gamma",
+        GammaSource::MetaJson => "from meta.json",
+        GammaSource::Npz => "from the .npz",
     }
 }
 
@@ -520,7 +509,7 @@ pub(crate) fn resolve_gamma(
                 warn(format_args!(
                     "--gamma {g} differs from the discount stored with the \
                      demonstrations ({s}, {}); using --gamma",
-                    source.describe().trim_start_matches("from ")
+                    describe_gamma_source(source).trim_start_matches("from ")
                 ));
             }
             Ok((g, GammaSource::Flag))

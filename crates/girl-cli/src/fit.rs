@@ -10,16 +10,15 @@ use std::time::Instant;
 
 use clap::Args;
 use girl_gradient::CovarianceEstimator;
-use girl_policy::spec::{FitInfo, PolicySpec};
+use girl_solve::record::{FitRecord, GradientFitRecord};
 use girl_solve::{
     Algorithm, BoundUnavailable, DataDrivenBound, GradientProblem, IrlProblem, IrlSolution,
     NullSpaceSelection, SigmaGirl, Solver, SolverDiagnostics,
 };
-use serde::Serialize;
 
 use crate::common::{
-    CliError, CliResult, GammaSource, format_seconds, load_demos, load_policy, parse_estimator,
-    print_json, print_out, resolve_gamma, warn,
+    CliError, CliResult, describe_gamma_source, format_seconds, load_demos, load_policy,
+    parse_estimator, print_json, print_out, resolve_gamma, warn,
 };
 
 #[derive(Args, Debug)]
@@ -80,55 +79,6 @@ pub(crate) struct FitArgs {
     /// Print the results record (JSON) on stdout.
     #[arg(long)]
     pub(crate) json: bool,
-}
-
-/// The results record of `girl fit --json` (docs/formats.md): the library's solution with the
-/// policy that was used and where γ came from.
-#[derive(Serialize)]
-struct FitRecord<'a> {
-    #[serde(flatten)]
-    solution: &'a IrlSolution,
-    gamma_source: &'a GammaSource,
-    policy: &'a PolicySpec,
-    policy_fit: Option<&'a FitInfo>,
-    #[serde(flatten)]
-    test: Option<TestSummary>,
-    version: &'static str,
-}
-
-/// The record of `girl fit --gradients FILE --json`: the solution and the file it came from.
-#[derive(Serialize)]
-struct GradientFitRecord<'a> {
-    #[serde(flatten)]
-    solution: &'a IrlSolution,
-    gradients: String,
-    #[serde(flatten)]
-    test: Option<TestSummary>,
-    version: &'static str,
-}
-
-/// Σ-GIRL's χ² test at the top level of the JSON record: `statistic`, `dof`, `p_value` (null
-/// when the test is not applicable, with `p_value_reason` saying why).
-#[derive(Serialize)]
-struct TestSummary {
-    statistic: f64,
-    dof: i64,
-    p_value: Option<f64>,
-    p_value_reason: Option<String>,
-}
-
-impl TestSummary {
-    fn of(s: &IrlSolution) -> Option<Self> {
-        match &s.diagnostics {
-            SolverDiagnostics::SigmaGirl(d) => Some(Self {
-                statistic: d.statistic,
-                dof: d.test.dof,
-                p_value: d.test.p_value,
-                p_value_reason: d.test.not_applicable.clone(),
-            }),
-            _ => None,
-        }
-    }
 }
 
 const SOLVERS: &str = "expected pgirl, girl or sigma-girl";
@@ -272,14 +222,12 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
         warn(w);
     }
     if a.json {
-        print_json(&FitRecord {
-            solution: &solution,
-            gamma_source: &gamma_source,
-            policy: &built.spec,
-            policy_fit: built.fit.as_ref(),
-            test: TestSummary::of(&solution),
-            version: env!("CARGO_PKG_VERSION"),
-        })
+        print_json(&FitRecord::new(
+            &solution,
+            gamma_source,
+            &built.spec,
+            built.fit.as_ref(),
+        ))
     } else {
         let mut o = String::new();
         let _ = writeln!(
@@ -290,7 +238,7 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
             solution.n_episodes,
             data.total_steps(),
             gamma,
-            gamma_source.describe()
+            describe_gamma_source(gamma_source)
         );
         describe_policy(&mut o, &built, policy_path);
         describe(&mut o, &solution, a, Some(built.fit.is_some()));
@@ -324,12 +272,7 @@ fn fit_gradients(a: &FitArgs, path: &std::path::Path) -> CliResult<()> {
         warn(w);
     }
     if a.json {
-        print_json(&GradientFitRecord {
-            solution: &solution,
-            gradients: name,
-            test: TestSummary::of(&solution),
-            version: env!("CARGO_PKG_VERSION"),
-        })
+        print_json(&GradientFitRecord::new(&solution, &name))
     } else {
         let mut o = String::new();
         let _ = writeln!(

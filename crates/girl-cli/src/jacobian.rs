@@ -5,11 +5,10 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::Args;
-use girl_gradient::GradientEstimate;
-use serde::Serialize;
+use girl_solve::record::JacobianRecord;
 
 use crate::common::{
-    CliError, CliResult, GammaSource, format_row, load_demos, load_policy, matrix_rows,
+    CliError, CliResult, describe_gamma_source, format_row, load_demos, load_policy, matrix_rows,
     parse_estimator, print_json, print_out, resolve_gamma,
 };
 
@@ -33,16 +32,6 @@ pub(crate) struct JacobianArgs {
     pub(crate) json: bool,
 }
 
-/// `girl jacobian --json` (docs/formats.md).
-#[derive(Serialize)]
-struct JacobianRecord<'a> {
-    #[serde(flatten)]
-    estimate: &'a GradientEstimate,
-    gamma: f64,
-    gamma_source: &'a GammaSource,
-    version: &'static str,
-}
-
 pub(crate) fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
     if let Some(g) = a.gamma {
         crate::common::check_gamma(g)?;
@@ -61,12 +50,7 @@ pub(crate) fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
         crate::common::warn(w);
     }
     if a.json {
-        return print_json(&JacobianRecord {
-            estimate: &est,
-            gamma,
-            gamma_source: &gamma_source,
-            version: env!("CARGO_PKG_VERSION"),
-        });
+        return print_json(&JacobianRecord::new(&est, gamma, gamma_source));
     }
     let mut o = String::new();
     let _ = writeln!(
@@ -76,7 +60,7 @@ pub(crate) fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
         est.n_episodes,
         estimator.short_name(),
         gamma,
-        gamma_source.describe()
+        describe_gamma_source(gamma_source)
     );
     if built.fit.is_some() {
         let _ = writeln!(o, "policy: theta fitted by maximum likelihood");

@@ -25,7 +25,8 @@
 //!   [`data_driven_epsilon`], [`data_driven_bound`]).
 //!
 //! With the `serde` feature (on by default) every result and diagnostics type is
-//! `Serialize`, matrices as lists of rows.
+//! `Serialize`, matrices as lists of rows, and [`record`] holds the JSON records the `girl`
+//! command and the Python package both write.
 //!
 //! Invariants: this crate performs no I/O, prints nothing and draws no random numbers except
 //! two fixed-seed `ChaCha8Rng` streams, independent of any data seed: the starts of the
@@ -49,6 +50,8 @@ mod pgirl;
 mod preprocess;
 mod problem;
 mod qp;
+#[cfg(feature = "serde")]
+pub mod record;
 mod sigma;
 pub mod simplex;
 mod sparsest;
