@@ -72,6 +72,11 @@ impl<'py> DemoArgs<'py> {
 impl DemoPayload<'_> {
     /// The validated dataset, with the checks and messages of the `.npz` reader.
     pub(crate) fn into_dataset(self) -> PyResult<Dataset> {
+        self.into_dataset_named(SOURCE)
+    }
+
+    /// [`DemoPayload::into_dataset`] with the demonstrations called `source` in messages.
+    pub(crate) fn into_dataset_named(self, source: &str) -> PyResult<Dataset> {
         let arrays = DemonstrationArrays {
             obs: self.obs.into_npy(),
             acts: self.acts.into_npy(),
@@ -80,7 +85,7 @@ impl DemoPayload<'_> {
             indices: None,
             terminal: self.terminal.map(Payload::into_npy),
         };
-        dataset_from_arrays(arrays, SOURCE).map_err(value_error)
+        dataset_from_arrays(arrays, source).map_err(value_error)
     }
 }
 

@@ -13,6 +13,7 @@
 //! interpreter (`errors::detached`).
 
 mod arrays;
+mod cluster;
 mod demos;
 mod errors;
 
@@ -20,10 +21,11 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use girl_envs::{Horizon, InitialState, Lqr};
-use girl_gradient::{Estimator, GradientEstimate};
+use girl_gradient::{CovarianceEstimator, Estimator, GradientEstimate};
 use girl_mdp::Dataset;
-use girl_policy::spec::{BuiltPolicy, FitInfo, LoadedPolicy, PolicySpec};
+use girl_policy::spec::{BuiltPolicy, LoadedPolicy, PolicySpec};
 use girl_policy::{GaussianPolicy, MeanModel};
+use girl_solve::record::{FitRecord, GammaSource, JacobianRecord};
 use girl_solve::{Girl, IrlProblem, NullSpaceSelection, Pgirl, Solver};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
@@ -37,61 +39,6 @@ use crate::errors::{detached, value_error};
 /// the `girl` command names the policy file).
 const POLICY_SOURCE: &str = "policy";
 
-/// The crate version, as the `girl` command reports it in its records.
-const VERSION: &str = env!("CARGO_PKG_VERSION");
-
-/// `gamma_source` of the records: the discount comes from the caller, as with `girl ... --gamma`.
-const GAMMA_SOURCE: &str = "flag";
-
-/// The record of `girl jacobian --json`: the estimate's serialization plus the discount, its
-/// source and the version (the same fields, in the same order, as the command's).
-#[derive(serde::Serialize)]
-struct JacobianRecord<'a> {
-    #[serde(flatten)]
-    estimate: &'a GradientEstimate,
-    gamma: f64,
-    gamma_source: &'static str,
-    version: &'static str,
-}
-
-/// The record of `girl fit --json`: the solution's serialization plus the discount's source,
-/// the policy (with θ when fitted), the fit's report and the version.
-#[derive(serde::Serialize)]
-struct FitRecord<'a> {
-    #[serde(flatten)]
-    solution: &'a girl_solve::IrlSolution,
-    gamma_source: &'static str,
-    policy: &'a PolicySpec,
-    policy_fit: Option<&'a FitInfo>,
-    /// Σ-GIRL's χ² test at the top level, as `girl fit --json` writes it.
-    #[serde(flatten)]
-    test: Option<TestSummary>,
-    version: &'static str,
-}
-
-/// `statistic`, `dof`, `p_value`, `p_value_reason` of a Σ-GIRL solution (as the command).
-#[derive(serde::Serialize)]
-struct TestSummary {
-    statistic: f64,
-    dof: i64,
-    p_value: Option<f64>,
-    p_value_reason: Option<String>,
-}
-
-impl TestSummary {
-    fn of(s: &girl_solve::IrlSolution) -> Option<Self> {
-        match &s.diagnostics {
-            girl_solve::SolverDiagnostics::SigmaGirl(d) => Some(Self {
-                statistic: d.statistic,
-                dof: d.test.dof,
-                p_value: d.test.p_value,
-                p_value_reason: d.test.not_applicable.clone(),
-            }),
-            _ => None,
-        }
-    }
-}
-
 /// Parses a policy given as JSON text (the policy-file schema of docs/formats.md).
 fn parse_policy(policy_json: &str) -> PyResult<PolicySpec> {
     PolicySpec::from_json(policy_json, POLICY_SOURCE).map_err(value_error)
@@ -102,6 +49,15 @@ fn parse_estimator(name: &str) -> PyResult<Estimator> {
     name.parse::<Estimator>().map_err(|_| {
         value_error(format!(
             "unknown estimator '{name}' (expected one of r, rb, g, gb, enac)"
+        ))
+    })
+}
+
+/// Parses a covariance estimator name (`sample`, `diagonal`, `ledoit-wolf`).
+fn parse_covariance(name: &str) -> PyResult<CovarianceEstimator> {
+    name.parse::<CovarianceEstimator>().map_err(|_| {
+        value_error(format!(
+            "unknown covariance '{name}' (expected sample, diagonal or ledoit-wolf)"
         ))
     })
 }
@@ -180,12 +136,7 @@ fn gradient_estimate<'py>(
     out.set_item("warnings", est.warnings.clone())?;
     out.set_item("policy_json", to_json(&built.spec)?)?;
     // The record of `girl jacobian --json` (the discount given by the caller, as by --gamma).
-    let record = JacobianRecord {
-        estimate: est,
-        gamma,
-        gamma_source: GAMMA_SOURCE,
-        version: VERSION,
-    };
+    let record = JacobianRecord::new(est, gamma, GammaSource::Flag);
     out.set_item("record_json", to_json(&record)?)?;
     Ok(out)
 }
@@ -227,13 +178,14 @@ fn jacobian<'py>(
     gradient_estimate(py, &data, &built, &est, gamma)
 }
 
-/// The solver of `girl fit --solver ... --selection ... --girl-mode ... --max-evals ...`, the
-/// options named as `girl.fit`'s keywords.
+/// The solver of `girl fit --solver ... --selection ... --girl-mode ... --max-evals ...
+/// --covariance ...`, the options named as `girl.fit`'s keywords.
 fn solver_from_options(
     solver: &str,
     selection: &str,
     girl_mode: &str,
     max_evals: usize,
+    covariance: CovarianceEstimator,
     data: &Dataset,
     gamma: f64,
 ) -> PyResult<Solver> {
@@ -250,7 +202,7 @@ fn solver_from_options(
         "pgirl" | "sigma-girl" if reestimate => {
             Err(value_error("girl_mode='reestimate' needs solver='girl'"))
         }
-        "sigma-girl" => Ok(girl_solve::SigmaGirl::new().into()),
+        "sigma-girl" => Ok(girl_solve::SigmaGirl::new().covariance(covariance).into()),
         "pgirl" => {
             let selection = match selection {
                 "sparsest" => NullSpaceSelection::Sparsest,
@@ -295,14 +247,24 @@ fn fit<'py>(
     girl_mode: &str,
     max_evals: usize,
     delta: f64,
+    covariance: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    // The command's order of checks: estimator, solver, max_evals, delta, gamma.
+    // The command's order of checks: estimator, solver, covariance, max_evals, delta, gamma.
     let estimator = parse_estimator(estimator)?;
     if !matches!(solver, "pgirl" | "girl" | "sigma-girl") {
         return Err(value_error(format!(
             "unknown solver '{solver}' (expected pgirl, girl or sigma-girl)"
         )));
     }
+    let covariance = match covariance {
+        None => CovarianceEstimator::Sample,
+        Some(_) if solver != "sigma-girl" => {
+            return Err(value_error(
+                "covariance applies only to solver='sigma-girl'",
+            ));
+        }
+        Some(text) => parse_covariance(text)?,
+    };
     if max_evals == 0 {
         return Err(value_error("max_evals must be at least 1"));
     }
@@ -317,7 +279,9 @@ fn fit<'py>(
         let t_load = Instant::now();
         let data = payload.into_dataset()?;
         let load = t_load.elapsed().as_secs_f64();
-        let solver = solver_from_options(solver, selection, girl_mode, max_evals, &data, gamma)?;
+        let solver = solver_from_options(
+            solver, selection, girl_mode, max_evals, covariance, &data, gamma,
+        )?;
         let t_policy = Instant::now();
         let built = spec
             .build_for(
@@ -337,14 +301,12 @@ fn fit<'py>(
         solution.timing.policy_fit = Some(policy_fit);
         Ok((solution, built))
     })?;
-    let record = FitRecord {
-        solution: &solution,
-        gamma_source: GAMMA_SOURCE,
-        policy: &built.spec,
-        policy_fit: built.fit.as_ref(),
-        test: TestSummary::of(&solution),
-        version: VERSION,
-    };
+    let record = FitRecord::new(
+        &solution,
+        GammaSource::Flag,
+        &built.spec,
+        built.fit.as_ref(),
+    );
     let out = PyDict::new(py);
     out.set_item("weights", vector(py, &solution.weights))?;
     out.set_item("jacobian", matrix(py, &solution.jacobian)?)?;
@@ -456,12 +418,14 @@ fn lqr_expert<'py>(
 #[pymodule(name = "_girl")]
 mod native {
     #[pymodule_export]
+    use super::cluster::cluster;
+    #[pymodule_export]
     use super::{check_policy, fit, jacobian, lqr_exact, lqr_expert, read_demos, simulate_lqr};
 
     /// The crate version (the package's `__version__`).
     #[pymodule_init]
     fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {
         use pyo3::types::PyModuleMethods;
-        m.add("__version__", env!("CARGO_PKG_VERSION"))
+        m.add("__version__", girl_solve::record::VERSION)
     }
 }

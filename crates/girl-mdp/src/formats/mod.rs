@@ -6,8 +6,8 @@
 mod npy;
 mod npz;
 pub use npy::{
-    GRADIENTS_ARRAY, GradientArray, read_gradients_npy, read_gradients_npy_with_limit,
-    read_gradients_npz, read_gradients_npz_with_limit,
+    GRADIENTS_ARRAY, GradientArray, gradients_from_array, read_gradients_npy,
+    read_gradients_npy_with_limit, read_gradients_npz, read_gradients_npz_with_limit,
 };
 pub use npz::{
     DemonstrationArrays, NpyArray, NpzDemonstrations, dataset_from_arrays, parse_npy,

@@ -39,8 +39,11 @@ fn whole(source: &str, kind: FormatErrorKind, message: String) -> FormatError {
     }
 }
 
-/// Validates a decoded array as `N × d × q` gradient samples.
-fn to_gradients(
+/// Validates a decoded array (shape and C-order values, e.g. from memory) as `N × d × q`
+/// gradient samples, with the checks and messages of [`read_gradients_npy`]: a shape that is
+/// not 3-D or has a zero dimension, a NaN or infinite value (naming episode, parameter and
+/// feature). `values.len()` must be the product of `shape`.
+pub fn gradients_from_array(
     shape: &[usize],
     values: Vec<f64>,
     source: &str,
@@ -139,7 +142,7 @@ pub fn read_gradients_npy_with_limit<R: Read>(
         return Err(e);
     }
     let array = parse_npy(&bytes, source, "gradients")?;
-    to_gradients(&array.shape, array.data, source)
+    gradients_from_array(&array.shape, array.data, source)
 }
 
 /// Reads `N × d × q` gradient samples from a `.npz` archive: the array `gradients`, or the
@@ -215,7 +218,7 @@ pub fn read_gradients_npz_with_limit<R: Read + Seek>(
         return Err(e);
     }
     let array = parse_npy(&bytes, source, &array_name)?;
-    to_gradients(&array.shape, array.data, &inner)
+    gradients_from_array(&array.shape, array.data, &inner)
 }
 
 #[cfg(test)]

@@ -3,7 +3,8 @@
 ``girl`` recovers the reward weights an expert optimizes from its demonstrations alone: it
 estimates, for each reward feature, the policy gradient of the expert's policy (the Jacobian
 ``D``, one column per feature), then finds the weights on the simplex under which that gradient
-vanishes (PGIRL, GIRL).
+vanishes (PGIRL, GIRL) or is most plausibly zero given its covariance (Σ-GIRL, ``"sigma-girl"``).
+:func:`cluster` groups several agents by the reward they pursue (multiple intentions).
 
 Demonstrations are NumPy arrays, one row per step of all episodes concatenated:
 
@@ -23,8 +24,12 @@ raises :class:`ValueError` with the message the ``girl`` command prints for the 
 (``"demonstrations"`` and ``"policy"`` stand where the command names its files), wrong types
 :class:`TypeError`.
 
-Functions: :func:`fit`, :func:`jacobian`, :func:`read_demos`, :func:`simulate_lqr`,
-:func:`lqr_exact`, :func:`lqr_expert`. Results: :class:`FitResult`, :class:`JacobianResult`.
+Functions: :func:`fit`, :func:`jacobian`, :func:`cluster`, :func:`read_demos`,
+:func:`simulate_lqr`, :func:`lqr_exact`, :func:`lqr_expert`. Results: :class:`FitResult`,
+:class:`JacobianResult`, :class:`ClusterResult`.
+
+Types: the annotations in this module are the package's type information (PEP 561,
+``py.typed``); the native half ``girl._girl`` has its stubs in ``_girl.pyi``.
 """
 
 from __future__ import annotations
@@ -44,7 +49,9 @@ __all__ = [
     "Policy",
     "FitResult",
     "JacobianResult",
+    "ClusterResult",
     "fit",
+    "cluster",
     "jacobian",
     "read_demos",
     "simulate_lqr",
@@ -307,14 +314,6 @@ def jacobian(
     return JacobianResult(native)
 
 
-_SOLVER_OPTIONS = {
-    "selection": str,
-    "girl_mode": str,
-    "max_evals": int,
-    "delta": float,
-}
-
-
 class FitResult:
     """Reward weights recovered from demonstrations (:func:`fit`), with everything they came from.
 
@@ -363,8 +362,18 @@ class FitResult:
 
     @property
     def diagnostics(self) -> Dict[str, Any]:
-        """The solver's report (its ``mode``: ``pgirl``, ``fast`` or ``reestimate``)."""
+        """The solver's report (its ``mode``: ``pgirl``, ``fast``, ``reestimate`` or ``sigma``;
+        Σ-GIRL's holds the statistic, the covariance of ``vec(D)`` and its χ² test)."""
         return self.to_dict()["diagnostics"]
+
+    @property
+    def test(self) -> Optional[Dict[str, Any]]:
+        """Σ-GIRL's χ² test (``statistic``, ``dof``, ``p_value``, ``p_value_reason``), or
+        ``None`` for the other solvers."""
+        record = self.to_dict()
+        if "statistic" not in record:
+            return None
+        return {k: record[k] for k in ("statistic", "dof", "p_value", "p_value_reason")}
 
     @property
     def timing(self) -> Dict[str, float]:
@@ -394,7 +403,7 @@ class FitResult:
 
     @property
     def algorithm(self) -> str:
-        """``"pgirl"`` or ``"girl"``."""
+        """``"pgirl"``, ``"girl"`` or ``"sigma-girl"``."""
         return str(self._get("algorithm"))
 
     @property
@@ -419,6 +428,20 @@ class FitResult:
         )
 
 
+def _int_option(value: Any, name: str, low: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
+    if value < low:
+        raise ValueError(f"{name} must be at least {low}")
+    return int(value)
+
+
+def _float_option(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__}")
+    return float(value)
+
+
 def fit(
     obs: Any,
     acts: Any,
@@ -430,9 +453,13 @@ def fit(
     estimator: str = "gb",
     solver: str = "pgirl",
     terminal: Optional[Any] = None,
-    **solver_options: Any,
+    selection: str = "sparsest",
+    girl_mode: str = "fast",
+    max_evals: int = 500,
+    delta: float = 0.05,
+    covariance: Optional[str] = None,
 ) -> FitResult:
-    """Recover the reward weights the expert optimizes (PGIRL or GIRL), as ``girl fit``.
+    """Recover the reward weights the expert optimizes (PGIRL, GIRL or Σ-GIRL), as ``girl fit``.
 
     One call of the library path ``girl_solve::IrlProblem::solve``: the Jacobian ``D`` by
     ``estimator``, the feature pre-processing, the weights by ``solver``, the Theorem 2 error
@@ -444,40 +471,26 @@ def fit(
             :class:`Policy`); without ``theta`` it is fitted by maximum likelihood first.
         gamma: the discount factor, in ``(0, 1]``.
         estimator: ``"r"``, ``"rb"``, ``"g"``, ``"gb"`` or ``"enac"``.
-        solver: ``"pgirl"`` (the plane of the per-feature gradients) or ``"girl"``.
-        **solver_options: ``selection`` (PGIRL's choice in a null space of dimension > 1:
-            ``"sparsest"``, the default, or ``"max-expert-value"``), ``girl_mode`` (``"fast"``,
-            the default: GIRL on the cached ``D``; ``"reestimate"``: the paper-faithful search),
-            ``max_evals`` (the paper-faithful search's evaluation cap, default 500), ``delta``
-            (the bound holds with probability ``1 - delta``, default 0.05).
+        solver: ``"pgirl"`` (the plane of the per-feature gradients), ``"girl"`` (the weights
+            minimizing ``||D w||``) or ``"sigma-girl"`` (Σ-GIRL: ``D w`` weighted by the
+            inverse covariance of ``vec(D)``, with a χ² test of the expert's optimality,
+            docs/method.md §11).
+        selection: PGIRL's choice in a null space of dimension > 1: ``"sparsest"`` or
+            ``"max-expert-value"``.
+        girl_mode: ``"fast"`` (GIRL on the cached ``D``) or ``"reestimate"`` (the
+            paper-faithful search that re-estimates ``D`` at every evaluation).
+        max_evals: the paper-faithful search's evaluation cap.
+        delta: the Theorem 2 bound holds with probability ``1 - delta``.
+        covariance: Σ-GIRL's covariance of ``vec(D)``: ``"sample"`` (the default),
+            ``"diagonal"`` or ``"ledoit-wolf"``; only with ``solver="sigma-girl"``.
 
     Returns:
         A :class:`FitResult`; its ``to_dict()`` is the record of ``girl fit --json``.
 
     Raises:
         ValueError: bad input, with the ``girl`` command's message (options named as here).
-        TypeError: an argument of the wrong type, or an unknown option.
+        TypeError: an argument of the wrong type, or an unknown keyword.
     """
-    options = {"selection": "sparsest", "girl_mode": "fast", "max_evals": 500, "delta": 0.05}
-    for key, value in solver_options.items():
-        kind = _SOLVER_OPTIONS.get(key)
-        if kind is None:
-            raise TypeError(
-                f"fit() got an unexpected keyword argument '{key}' "
-                f"(solver options: {', '.join(_SOLVER_OPTIONS)})"
-            )
-        if kind is str:
-            options[key] = _name(value, key)
-        elif kind is int:
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise TypeError(f"{key} must be an int, got {type(value).__name__}")
-            if value < 0:
-                raise ValueError(f"{key} must be at least 1")
-            options[key] = int(value)
-        else:
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise TypeError(f"{key} must be a number, got {type(value).__name__}")
-            options[key] = float(value)
     native = _girl.fit(
         obs,
         acts,
@@ -488,12 +501,188 @@ def fit(
         _gamma(gamma),
         _name(estimator, "estimator"),
         _name(solver, "solver"),
-        options["selection"],
-        options["girl_mode"],
-        options["max_evals"],
-        options["delta"],
+        _name(selection, "selection"),
+        _name(girl_mode, "girl_mode"),
+        _int_option(max_evals, "max_evals", low=1),
+        _float_option(delta, "delta"),
+        None if covariance is None else _name(covariance, "covariance"),
     )
     return FitResult(native)
+
+
+class ClusterResult:
+    """Agents grouped by the reward they pursue (:func:`cluster`), as ``girl cluster``.
+
+    Attributes:
+        agents: the agents' names, in the order given.
+        labels: each agent's cluster, ``(M,)`` int64 (``argmax_k`` of its assignment); clusters
+            are numbered by their first agent (agent 0 is in cluster 0, the next agent not in
+            it opens cluster 1, ...).
+        assignments: the soft assignments ``z_jk``, ``(M, K)``, rows summing to 1.
+        weights: each cluster's reward weights ``omega_k`` on the simplex, ``(K, q)``.
+        loss: ``sum_j min_k L_j(omega_k)``, the agents' Σ-GIRL losses at their best cluster.
+        iterations: EM iterations of the best restart.
+        converged: whether it stopped because no assignment moved by more than ``tolerance``
+            (else at the iteration cap).
+        restarts: every restart's ``first_agent``, ``loss``, ``iterations``, ``termination``.
+        warnings: agents whose covariance needed a ridge, empty clusters.
+    """
+
+    __slots__ = (
+        "agents",
+        "labels",
+        "assignments",
+        "weights",
+        "loss",
+        "iterations",
+        "converged",
+        "restarts",
+        "warnings",
+        "_record_json",
+    )
+
+    def __init__(self, record_json: str) -> None:
+        record = json.loads(record_json)
+        self._record_json: str = record_json
+        self.agents: List[str] = list(record["agents"])
+        self.labels: np.ndarray = np.array(record["labels"], dtype=np.int64)
+        # JSON holds every f64 exactly (shortest round-trip text), so these are the
+        # library's numbers bit for bit.
+        self.assignments: np.ndarray = np.array(record["assignments"], dtype=np.float64)
+        self.weights: np.ndarray = np.array(record["weights"], dtype=np.float64)
+        self.loss: float = float(record["loss"])
+        self.iterations: int = int(record["iterations"])
+        self.converged: bool = record["termination"] == "converged"
+        self.restarts: List[Dict[str, Any]] = list(record["restarts"])
+        self.warnings: List[str] = list(record["warnings"])
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The record of ``girl cluster --json`` for the same agents (a new dict on every
+        call)."""
+        return json.loads(self._record_json)
+
+    def __repr__(self) -> str:
+        k = self.weights.shape[0]
+        return (
+            f"<girl.ClusterResult {len(self.agents)} agents in {k} cluster"
+            f"{'' if k == 1 else 's'}: labels {self.labels.tolist()}, loss {self.loss:.6g}>"
+        )
+
+
+_DEMO_KEYS = ("obs", "acts", "phi", "episode_starts")
+
+
+def _agent(j: int, agent: Any, gamma: Optional[float]) -> tuple:
+    """The native form of agent ``j``: ``(gradients,)`` or the demonstration 7-tuple."""
+    if isinstance(agent, Mapping):
+        demos, policy = agent, agent.get("policy")
+        if policy is None:
+            raise TypeError(
+                f"agents[{j}]: a demonstrations dict needs a 'policy' entry "
+                "(or pass (demos, policy))"
+            )
+    elif isinstance(agent, tuple) and len(agent) == 2 and isinstance(agent[0], Mapping):
+        demos, policy = agent
+    else:
+        return (agent,)
+    missing = [k for k in _DEMO_KEYS if k not in demos]
+    if missing:
+        raise TypeError(f"agents[{j}]: the demonstrations lack {', '.join(missing)}")
+    if gamma is None:
+        stored = demos.get("gamma")
+        if stored is None:
+            raise ValueError(
+                f"agents[{j}]: no discount: pass gamma=... or a 'gamma' entry with the "
+                "demonstrations"
+            )
+        gamma = _gamma(stored)
+    return (
+        *(demos[k] for k in _DEMO_KEYS),
+        demos.get("terminal"),
+        _policy_json(policy),
+        gamma,
+    )
+
+
+def cluster(
+    agents: Sequence[Any],
+    clusters: int,
+    *,
+    names: Optional[Sequence[str]] = None,
+    gamma: Optional[float] = None,
+    estimator: str = "gb",
+    covariance: str = "ledoit-wolf",
+    seed: int = 0,
+    restarts: int = 5,
+    temperature: float = 1.0,
+    max_iterations: int = 100,
+    tolerance: float = 1e-7,
+) -> ClusterResult:
+    """Group agents by the reward they pursue (IRL about multiple intentions), as
+    ``girl cluster``.
+
+    ``girl_solve::IntentionClustering`` (docs/method.md §11.4): EM over ``clusters`` reward
+    weight vectors, each agent's Σ-GIRL loss ``L_j(omega)`` serving as its negative
+    log-likelihood under a cluster's weights; soft assignments ``exp(-L/temperature)``,
+    deterministic restarts.
+
+    Args:
+        agents: one entry per agent, each either its per-episode policy-gradient samples (an
+            array ``N x d x q``: episodes x policy parameters x reward features, as
+            ``girl cluster --gradients``), or its demonstrations with their policy (as
+            ``--agent DEMOS:POLICY``): a ``(demos, policy)`` pair, or a demonstrations dict with
+            a ``"policy"`` entry (what :func:`simulate_lqr` returns). ``demos`` is a dict of
+            the arrays of :func:`fit` (``obs``, ``acts``, ``phi``, ``episode_starts``,
+            optionally ``terminal`` and ``gamma``). Every agent needs the same ``q``.
+        clusters: the number of intentions ``K``, between 1 and the number of agents.
+        names: the agents' names in the record and in messages (default ``"agent 0"``, ...).
+        gamma: the discount of every demonstration agent (else each one's ``"gamma"`` entry).
+        estimator: the gradient estimator of demonstration agents (see :func:`jacobian`).
+        covariance: the covariance of each agent's ``vec(D)``: ``"ledoit-wolf"`` (the
+            default: with ``N <= d q`` episodes the sample covariance is singular),
+            ``"sample"`` or ``"diagonal"``.
+        seed: rotates which agents seed the deterministic EM restarts.
+        restarts: the number of EM restarts.
+        temperature: ``lambda`` of the soft assignments ``exp(-L / lambda)``.
+        max_iterations: the EM iteration cap.
+        tolerance: EM stops when no soft assignment moves by more than this.
+
+    Returns:
+        A :class:`ClusterResult`; its ``to_dict()`` is the record of ``girl cluster --json``
+        (with ``names`` as the agents).
+
+    Raises:
+        ValueError: bad input, with the ``girl`` command's message (options named as here).
+        TypeError: an argument of the wrong type.
+    """
+    if isinstance(agents, (str, bytes, Mapping)) or not isinstance(agents, Sequence):
+        raise TypeError(f"agents must be a list of agents, got {type(agents).__name__}")
+    if gamma is not None:
+        gamma = _gamma(gamma)
+    native_agents = [_agent(j, a, gamma) for j, a in enumerate(agents)]
+    if gamma is not None and all(len(a) == 1 for a in native_agents):
+        raise ValueError("gamma applies to demonstration agents, not to gradient arrays")
+    if names is None:
+        names = [f"agent {j}" for j in range(len(agents))]
+    if not isinstance(clusters, bool) and isinstance(clusters, (int, np.integer)) and clusters < 0:
+        raise ValueError(
+            f"clusters must be between 1 and the number of agents ({len(agents)}), got {clusters}"
+        )
+    elif isinstance(names, str) or not all(isinstance(n, str) for n in names):
+        raise TypeError("names must be a list of str")
+    record_json = _girl.cluster(
+        native_agents,
+        list(names),
+        _int_option(clusters, "clusters"),
+        _name(estimator, "estimator"),
+        _name(covariance, "covariance"),
+        _int_option(seed, "seed"),
+        _int_option(restarts, "restarts"),
+        _float_option(temperature, "temperature"),
+        _int_option(max_iterations, "max_iterations"),
+        _float_option(tolerance, "tolerance"),
+    )
+    return ClusterResult(record_json)
 
 
 def read_demos(path: Union[str, "os.PathLike[str]"]) -> Dict[str, np.ndarray]:
