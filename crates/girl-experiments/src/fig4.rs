@@ -68,7 +68,7 @@ pub const FIG4_BUDGETS: [usize; 6] = [10, 30, 100, 300, 1000, 3000];
 
 /// Every setting of the experiment with docs/method.md §8's value as default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Fig4Settings {
+pub struct Fig4Parameters {
     /// Discount `γ` (0.9).
     pub gamma: f64,
     /// The expert's random-action probability (0.1).
@@ -89,7 +89,7 @@ pub struct Fig4Settings {
     pub reirl_trajectory_steps: usize,
 }
 
-impl Default for Fig4Settings {
+impl Default for Fig4Parameters {
     fn default() -> Self {
         Self {
             gamma: MOUNTAIN_CAR_GAMMA,
@@ -115,7 +115,7 @@ pub struct Fig4Grid {
     /// Master seed.
     pub seed: u64,
     /// The experiment's parameters.
-    pub parameters: Fig4Settings,
+    pub parameters: Fig4Parameters,
 }
 
 impl Fig4Grid {
@@ -125,7 +125,7 @@ impl Fig4Grid {
             budgets: FIG4_BUDGETS.to_vec(),
             repetitions: 20,
             seed,
-            parameters: Fig4Settings::default(),
+            parameters: Fig4Parameters::default(),
         }
     }
 
@@ -136,11 +136,11 @@ impl Fig4Grid {
             budgets: vec![30, 300],
             repetitions: 2,
             seed,
-            parameters: Fig4Settings {
+            parameters: Fig4Parameters {
                 lspi_episodes: 200,
                 evaluation_starts: 200,
                 reirl_trajectories: 200,
-                ..Fig4Settings::default()
+                ..Fig4Parameters::default()
             },
         }
     }
@@ -1368,12 +1368,12 @@ mod tests {
             budgets: vec![10, 100],
             repetitions: 2,
             seed: 3,
-            parameters: Fig4Settings {
+            parameters: Fig4Parameters {
                 lspi_episodes: 100,
                 evaluation_starts: 50,
                 reirl_trajectories: 50,
                 reirl_trajectory_steps: 100,
-                ..Fig4Settings::default()
+                ..Fig4Parameters::default()
             },
         };
         let a = run(&grid, &NoProgress).unwrap();

@@ -50,12 +50,12 @@ fn tiny_spec(with_table1: bool) -> GridSpec {
         budgets: vec![10, 30],
         repetitions: 2,
         seed: 7,
-        parameters: fig4::Fig4Settings {
+        parameters: fig4::Fig4Parameters {
             lspi_episodes: 20,
             evaluation_starts: 10,
             reirl_trajectories: 10,
             reirl_trajectory_steps: 50,
-            ..fig4::Fig4Settings::default()
+            ..fig4::Fig4Parameters::default()
         },
     });
     spec.sigma = Some(sigma::SigmaConfig {
