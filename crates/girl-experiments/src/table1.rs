@@ -468,7 +468,8 @@ pub fn aggregate(cfg: &Table1Config, cells: &[&Table1Cell]) -> Vec<Table1Row> {
                     .filter_map(|r| r.evaluations.map(|e| r.seconds / e.max(1) as f64))
                     .collect();
                 let errs: Vec<f64> = ok.iter().filter_map(|r| r.error).collect();
-                let excess: Vec<f64> = if algorithm == Algorithm::GirlPaper {
+                // Each cell's paper-faithful and fast-GIRL runs of this (N, estimator).
+                let pairs: Vec<(&Table1Run, &Table1Run)> = if algorithm == Algorithm::GirlPaper {
                     cells
                         .iter()
                         .filter_map(|c| {
@@ -477,31 +478,25 @@ pub fn aggregate(cfg: &Table1Config, cells: &[&Table1Cell]) -> Vec<Table1Row> {
                                     r.episodes == n && r.estimator == estimator && r.algorithm == a
                                 })
                             };
-                            let paper = find(Algorithm::GirlPaper)?.objective?;
-                            let fast = find(Algorithm::Girl)?.objective?;
-                            Some((paper - fast) / fast.abs().max(f64::MIN_POSITIVE))
+                            Some((find(Algorithm::GirlPaper)?, find(Algorithm::Girl)?))
                         })
                         .collect()
                 } else {
                     Vec::new()
                 };
-                let gaps: Vec<f64> = if algorithm == Algorithm::GirlPaper {
-                    cells
-                        .iter()
-                        .filter_map(|c| {
-                            let find = |a: Algorithm| {
-                                c.runs.iter().find(|r| {
-                                    r.episodes == n && r.estimator == estimator && r.algorithm == a
-                                })
-                            };
-                            let paper = find(Algorithm::GirlPaper)?.weights.as_ref()?;
-                            let fast = find(Algorithm::Girl)?.weights.as_ref()?;
-                            Some(linf(paper, fast))
-                        })
-                        .collect()
-                } else {
-                    Vec::new()
-                };
+                let excess: Vec<f64> = pairs
+                    .iter()
+                    .filter_map(|(paper, fast)| {
+                        let (p, f) = (paper.objective?, fast.objective?);
+                        Some((p - f) / f.abs().max(f64::MIN_POSITIVE))
+                    })
+                    .collect();
+                let gaps: Vec<f64> = pairs
+                    .iter()
+                    .filter_map(|(paper, fast)| {
+                        Some(linf(paper.weights.as_ref()?, fast.weights.as_ref()?))
+                    })
+                    .collect();
                 rows.push(Table1Row {
                     episodes: n,
                     estimator,
