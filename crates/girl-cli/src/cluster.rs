@@ -10,10 +10,10 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use girl_gradient::{CovarianceEstimator, EstimateOptions, GradientSamples};
+use girl_gradient::{CovarianceEstimator, GradientSamples};
 use girl_mdp::formats::{read_gradients_npy_with_limit, read_gradients_npz_with_limit};
 use girl_solve::record::ClusterRecord;
-use girl_solve::{ClusteringResult, IntentionAgent, IntentionClustering};
+use girl_solve::{ClusteringResult, IntentionAgent, IntentionClustering, SolveError};
 
 use crate::common::{
     CliError, CliResult, load_demos, load_policy, parse_estimator, print_json, print_out,
@@ -109,27 +109,18 @@ fn agent_from_demos(
     let loaded = load_demos(demos_path)?;
     let (gamma, _) = resolve_gamma(a.gamma, demos_path, &loaded)?;
     let built = load_policy(policy_path, &loaded.data, demos_path)?;
-    let gradient_error = |source| CliError::Gradient {
-        demos: demos.to_string(),
-        source,
-    };
-    let r = with_policy!(&built.policy, p => girl_gradient::estimate_with_options(
+    let demos = demos.to_string();
+    with_policy!(&built.policy, p => IntentionAgent::from_demonstrations(
         estimator,
         &loaded.data,
         p,
         gamma,
-        EstimateOptions { full_covariance: Some(covariance) },
+        covariance,
     ))
-    .map_err(gradient_error)?;
-    let full = r.covariance.ok_or_else(|| {
-        gradient_error(girl_gradient::GradientError::TooFewSamples {
-            estimator: covariance,
-            n_samples: r.estimate.n_episodes,
-        })
-    })?;
-    IntentionAgent::new(&r.estimate.jacobian, &full).map_err(|source| CliError::Solve {
-        demos: demos.to_string(),
-        source,
+    .map_err(|e| match e {
+        // The estimation's errors read as `girl jacobian`'s, the agent's as the solver's.
+        SolveError::Gradient(source) => CliError::Gradient { demos, source },
+        source => CliError::Solve { demos, source },
     })
 }
 

@@ -3,11 +3,11 @@
 //! its demonstrations with their policy (as `--agent DEMOS:POLICY`);
 //! `girl_solve::IntentionClustering` groups the agents by the reward they pursue.
 
-use girl_gradient::{CovarianceEstimator, EstimateOptions, Estimator, GradientSamples};
+use girl_gradient::{CovarianceEstimator, Estimator, GradientSamples};
 use girl_mdp::formats::gradients_from_array;
 use girl_policy::spec::LoadedPolicy;
 use girl_solve::record::ClusterRecord;
-use girl_solve::{IntentionAgent, IntentionClustering};
+use girl_solve::{IntentionAgent, IntentionClustering, SolveError};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -92,27 +92,20 @@ fn agent_from_demos(
             girl_mdp::SizeLimit::default(),
         )
         .map_err(value_error)?;
-    let gradient_error = |e: girl_gradient::GradientError| value_error(format!("{name}: {e}"));
-    let options = EstimateOptions {
-        full_covariance: Some(covariance),
-    };
     let r = match &built.policy {
         LoadedPolicy::Gaussian(p) => {
-            girl_gradient::estimate_with_options(estimator, &data, p, gamma, options)
+            IntentionAgent::from_demonstrations(estimator, &data, p, gamma, covariance)
         }
         LoadedPolicy::Gibbs(p) => {
-            girl_gradient::estimate_with_options(estimator, &data, p, gamma, options)
+            IntentionAgent::from_demonstrations(estimator, &data, p, gamma, covariance)
         }
-    }
-    .map_err(gradient_error)?;
-    let full = r.covariance.ok_or_else(|| {
-        gradient_error(girl_gradient::GradientError::TooFewSamples {
-            estimator: covariance,
-            n_samples: r.estimate.n_episodes,
-        })
-    })?;
-    IntentionAgent::new(&r.estimate.jacobian, &full)
-        .map_err(|e| value_error(format!("{name}: {e}")))
+    };
+    // The estimation's errors without the solver's "gradient estimation failed: " prefix, as
+    // `girl cluster` prints them.
+    r.map_err(|e| match e {
+        SolveError::Gradient(e) => value_error(format!("{name}: {e}")),
+        e => value_error(format!("{name}: {e}")),
+    })
 }
 
 /// `girl.cluster`: the record of `girl cluster --json` (JSON text) for `agents` named `names`.

@@ -3,7 +3,12 @@
 //! (negative log-) likelihood under a cluster's weights.
 
 use faer::Mat;
-use girl_gradient::{CovarianceEstimator, GradientSamples, JacobianCovariance};
+use girl_gradient::{
+    CovarianceEstimator, EstimateOptions, Estimator, GradientError, GradientEstimate,
+    GradientSamples, JacobianCovariance,
+};
+use girl_mdp::Dataset;
+use girl_policy::DifferentiablePolicy;
 
 use crate::sigma::{Scratch, SigmaObjective, SpgOptions, spg};
 use crate::{Result, SolveError};
@@ -50,6 +55,45 @@ impl IntentionAgent {
         Self::new(&samples.mean(), &samples.covariance(estimator)?)
     }
 
+    /// The agent of demonstrations `data` of `policy`: `D̂` by `estimator` with discount
+    /// `gamma`, and the full `dq × dq` covariance of `vec(D̂)` by `covariance` (docs/method.md
+    /// §11.1), from one estimator pass; then [`IntentionAgent::new`], so
+    /// `L(ω) = T(ω) = (D̂ω)ᵀ Σ(ω)⁻¹ (D̂ω)` with `Σ(ω) = Σ_r Σ_s ω_r ω_s Σ_rs` (§11.2). This is
+    /// what `girl cluster --agent DEMOS:POLICY` and `girl.cluster` build for each agent.
+    ///
+    /// Errors: [`SolveError::Gradient`] for the estimation — dimensions of the policy and the
+    /// data, non-finite scores, or too few episodes for the covariance
+    /// ([`GradientError::TooFewSamples`]: `N < 2`, for eNAC `N ≤ rank Ψ`); any other variant
+    /// comes from [`IntentionAgent::new`] (e.g. a non-finite Jacobian).
+    ///
+    /// ```
+    /// use girl_envs::Lqr;
+    /// use girl_gradient::{CovarianceEstimator, Estimator};
+    /// use girl_solve::IntentionAgent;
+    ///
+    /// let lqr = Lqr::paper(2)?;
+    /// let policy = lqr.expert_policy(&[0.3, 0.7], 1.0)?;
+    /// let data = lqr.simulate(&policy, 200, 1)?;
+    /// let agent = IntentionAgent::from_demonstrations(
+    ///     Estimator::GpomdpBaseline, &data, &policy, lqr.gamma(), CovarianceEstimator::Sample,
+    /// )?;
+    /// // T is scale invariant (§11.2): T(cω) = T(ω).
+    /// let (a, b) = (agent.loss(&[0.3, 0.7]).unwrap(), agent.loss(&[0.6, 1.4]).unwrap());
+    /// assert!((a - b).abs() <= 1e-9 * a.abs());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn from_demonstrations<P: DifferentiablePolicy + ?Sized>(
+        estimator: Estimator,
+        data: &Dataset,
+        policy: &P,
+        gamma: f64,
+        covariance: CovarianceEstimator,
+    ) -> Result<Self> {
+        let (estimate, full) =
+            estimate_with_full_covariance(estimator, data, policy, gamma, covariance)?;
+        Self::new(&estimate.jacobian, &full)
+    }
+
     /// The agent with GIRL's loss instead: every block `Σ_rs = I`, so `L(ω) = ‖D̂ω‖²` on the
     /// simplex (docs/method.md §11.2) — the "same EM with an identity covariance" baseline.
     pub fn identity(jacobian: &Mat<f64>) -> Result<Self> {
@@ -74,6 +118,31 @@ impl IntentionAgent {
     pub fn loss(&self, w: &[f64]) -> Option<f64> {
         self.objective.value(w)
     }
+}
+
+/// `D̂` by `estimator` and the full covariance of `vec(D̂)` by `how`, from one estimator pass;
+/// a covariance that is not defined (too few episodes) is [`GradientError::TooFewSamples`].
+pub(crate) fn estimate_with_full_covariance<P: DifferentiablePolicy + ?Sized>(
+    estimator: Estimator,
+    data: &Dataset,
+    policy: &P,
+    gamma: f64,
+    how: CovarianceEstimator,
+) -> std::result::Result<(GradientEstimate, JacobianCovariance), GradientError> {
+    let r = girl_gradient::estimate_with_options(
+        estimator,
+        data,
+        policy,
+        gamma,
+        EstimateOptions {
+            full_covariance: Some(how),
+        },
+    )?;
+    let full = r.covariance.ok_or(GradientError::TooFewSamples {
+        estimator: how,
+        n_samples: r.estimate.n_episodes,
+    })?;
+    Ok((r.estimate, full))
 }
 
 /// Why the EM iteration stopped (serialized as its [`name`](Self::name)).

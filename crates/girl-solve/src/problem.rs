@@ -24,8 +24,7 @@ use std::time::Instant;
 
 use faer::Mat;
 use girl_gradient::{
-    CovarianceEstimator, EstimateOptions, Estimator, GradientEstimate, GradientSamples,
-    JacobianCovariance,
+    CovarianceEstimator, Estimator, GradientEstimate, GradientSamples, JacobianCovariance,
 };
 use girl_mdp::Dataset;
 use girl_policy::DifferentiablePolicy;
@@ -386,24 +385,14 @@ impl<'a, P: DifferentiablePolicy + ?Sized> IrlProblem<'a, P> {
         // Σ-GIRL also needs the full covariance of vec(D), from the same pass.
         let (estimate, full_covariance) = match &solver {
             Solver::SigmaGirl(sigma) => {
-                let how = sigma.covariance_estimator();
-                let r = girl_gradient::estimate_with_options(
+                let (estimate, full) = crate::cluster::estimate_with_full_covariance(
                     self.estimator,
                     self.data,
                     self.policy,
                     self.gamma,
-                    EstimateOptions {
-                        full_covariance: Some(how),
-                    },
+                    sigma.covariance_estimator(),
                 )?;
-                let n = r.estimate.n_episodes;
-                let full = r
-                    .covariance
-                    .ok_or(girl_gradient::GradientError::TooFewSamples {
-                        estimator: how,
-                        n_samples: n,
-                    })?;
-                (r.estimate, Some(full))
+                (estimate, Some(full))
             }
             _ => (
                 girl_gradient::estimate(self.estimator, self.data, self.policy, self.gamma)?,
@@ -794,6 +783,7 @@ impl<'a> GradientProblem<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use girl_gradient::EstimateOptions;
 
     /// Two features over `n` episodes of 3 steps with 1-D states and actions; the policy is a
     /// unit-variance Gaussian `a = θ s`.

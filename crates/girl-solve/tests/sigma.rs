@@ -187,3 +187,110 @@ fn girl_gradient_samples_match_the_formula() {
         }
     }
 }
+
+/// `T(ω) = (c̄ω)ᵀ Σ(ω)⁻¹ (c̄ω)` with `Σ(ω) = Σ_i (c_iω − c̄ω)(c_iω − c̄ω)ᵀ / (N(N − 1))` (the
+/// sample covariance of the mean, docs/method.md §11.1–§11.2), from per-episode contributions
+/// `c_i` (`d × q`), solved by Gaussian elimination with partial pivoting.
+fn sigma_loss_by_hand(samples: &GradientSamples, w: &[f64]) -> f64 {
+    let (n, d, q) = (
+        samples.n_samples(),
+        samples.n_params(),
+        samples.n_features(),
+    );
+    let g: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..d)
+                .map(|p| (0..q).map(|r| samples.get(i, p, r) * w[r]).sum())
+                .collect()
+        })
+        .collect();
+    let mean: Vec<f64> = (0..d)
+        .map(|p| g.iter().map(|gi| gi[p]).sum::<f64>() / n as f64)
+        .collect();
+    let scale = 1.0 / (n as f64 * (n as f64 - 1.0));
+    // The augmented system [Σ | mean].
+    let mut a: Vec<Vec<f64>> = (0..d)
+        .map(|p| {
+            let mut row: Vec<f64> = (0..d)
+                .map(|s| {
+                    scale
+                        * g.iter()
+                            .map(|gi| (gi[p] - mean[p]) * (gi[s] - mean[s]))
+                            .sum::<f64>()
+                })
+                .collect();
+            row.push(mean[p]);
+            row
+        })
+        .collect();
+    for k in 0..d {
+        let pivot = (k..d)
+            .max_by(|&i, &j| a[i][k].abs().total_cmp(&a[j][k].abs()))
+            .unwrap();
+        a.swap(k, pivot);
+        for i in k + 1..d {
+            let f = a[i][k] / a[k][k];
+            for j in k..=d {
+                a[i][j] -= f * a[k][j];
+            }
+        }
+    }
+    let mut x = vec![0.0; d];
+    for k in (0..d).rev() {
+        let s: f64 = (k + 1..d).map(|j| a[k][j] * x[j]).sum();
+        x[k] = (a[k][d] - s) / a[k][k];
+    }
+    mean.iter().zip(&x).map(|(m, xi)| m * xi).sum()
+}
+
+/// `IntentionAgent::from_demonstrations` (GB, sample covariance) is Σ-GIRL's loss of the
+/// independent per-episode contributions above, at the simplex's barycentre, a vertex and an
+/// interior point; with one episode the covariance is undefined and the error says so.
+#[test]
+fn intention_agent_from_demonstrations_is_the_sigma_loss_of_the_episodes() {
+    use girl_gradient::{Estimator, GradientError};
+    use girl_solve::{IntentionAgent, SolveError};
+    let lqr = Lqr::paper(3).unwrap();
+    let policy = lqr.expert_policy(&[0.2, 0.5, 0.3], 1.0).unwrap();
+    let data = lqr.simulate(&policy, 60, 11).unwrap();
+    let agent = IntentionAgent::from_demonstrations(
+        Estimator::GpomdpBaseline,
+        &data,
+        &policy,
+        lqr.gamma(),
+        CovarianceEstimator::Sample,
+    )
+    .unwrap();
+    assert!(!agent.is_ridged());
+    assert_eq!(agent.n_features(), 3);
+    let samples = gpomdp_baseline_samples(&data, &policy, lqr.gamma());
+    for w in [
+        [1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0],
+        [0.0, 1.0, 0.0],
+        [0.2, 0.5, 0.3],
+    ] {
+        let (ours, theirs) = (sigma_loss_by_hand(&samples, &w), agent.loss(&w).unwrap());
+        assert!(
+            (ours - theirs).abs() <= 1e-8 * ours.abs(),
+            "T({w:?}): {theirs} vs {ours} by hand"
+        );
+    }
+
+    // G (no baseline) estimates D from one episode, but its covariance needs two.
+    let one = lqr.simulate(&policy, 1, 11).unwrap();
+    let err = IntentionAgent::from_demonstrations(
+        Estimator::Gpomdp,
+        &one,
+        &policy,
+        lqr.gamma(),
+        CovarianceEstimator::Sample,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            SolveError::Gradient(GradientError::TooFewSamples { n_samples: 1, .. })
+        ),
+        "{err:?}"
+    );
+}
