@@ -7,7 +7,9 @@
 //! ```
 //!
 //! Arguments: `jacobian` or `estimate`, the dimension, the number of calls (defaults
-//! `estimate 5 1`). Without valgrind it prints nothing and only runs the calls.
+//! `estimate 5 1`). Without valgrind it prints nothing and only runs the calls; with the
+//! environment variable `CALLS_TIMES` set it prints the minimum, 10 % quantile and median wall
+//! time per call (on a loaded machine the minimum is the steadiest).
 #![allow(missing_docs)]
 
 use std::hint::black_box;
@@ -30,7 +32,9 @@ fn main() {
     let weights = vec![1.0 / dim as f64; dim];
     let policy = lqr.expert_policy(&weights, 1.0).expect("expert policy");
     let data = lqr.simulate(&policy, 1000, 42).expect("simulation");
+    let mut times = Vec::new();
     for _ in 0..calls {
+        let t0 = std::time::Instant::now();
         match what {
             "jacobian" => {
                 black_box(
@@ -45,5 +49,15 @@ fn main() {
                 );
             }
         }
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    if std::env::var("CALLS_TIMES").is_ok() {
+        times.sort_by(f64::total_cmp);
+        println!(
+            "{what} {dim}: min {:.3} ms, q10 {:.3}, median {:.3} ms",
+            times[0],
+            times[times.len() / 10],
+            times[times.len() / 2]
+        );
     }
 }

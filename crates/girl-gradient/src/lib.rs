@@ -20,7 +20,9 @@
 //!   covariances ([`GradientEstimate`]);
 //! - [`Workspace`]: the same with reusable accumulators, for repeated calls on one dataset
 //!   (GIRL's hundreds of evaluations) without reallocating; [`Workspace::jacobian_into`] writes
-//!   into a caller's matrix;
+//!   into a caller's matrix. The free functions use a per-thread cached workspace (released
+//!   when it would retain more than [`CACHED_WORKSPACE_MAX_VALUES`] values), so repeated calls
+//!   do not reallocate either;
 //! - [`GradientSamples`]: per-episode contributions `c_i` (`D̂ = mean c_i`) and the full
 //!   `dq × dq` covariance of `vec(D̂)` ([`JacobianCovariance`], docs/method.md §11.1).
 //!
@@ -83,7 +85,9 @@ pub use enac::ENAC_RELATIVE_TOLERANCE;
 pub use error::{GradientError, Quantity};
 pub use estimator::{Estimator, ParseEstimatorError};
 pub use rewards::{DatasetFeatures, StepRewards};
-pub use workspace::{EPISODES_PER_CHUNK, PARALLEL_MIN_WORK, Workspace};
+pub use workspace::{
+    CACHED_WORKSPACE_MAX_VALUES, EPISODES_PER_CHUNK, PARALLEL_MIN_WORK, Workspace,
+};
 
 /// Result alias for this crate.
 pub type Result<T, E = GradientError> = std::result::Result<T, E>;
@@ -142,7 +146,9 @@ pub fn jacobian<P>(estimator: Estimator, data: &Dataset, policy: &P, gamma: f64)
 where
     P: DifferentiablePolicy + ?Sized,
 {
-    Workspace::new().jacobian(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+    workspace::with_cached(|ws| {
+        ws.jacobian(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+    })
 }
 
 /// [`jacobian`] plus standard errors and per-column covariances ([`GradientEstimate`]), in one
@@ -160,7 +166,9 @@ pub fn estimate<P>(
 where
     P: DifferentiablePolicy + ?Sized,
 {
-    Workspace::new().estimate(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+    workspace::with_cached(|ws| {
+        ws.estimate(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+    })
 }
 
 /// What [`Workspace::estimate_with`] computes beyond [`estimate`].
@@ -193,14 +201,16 @@ pub fn estimate_with_options<P>(
 where
     P: DifferentiablePolicy + ?Sized,
 {
-    Workspace::new().estimate_with(
-        estimator,
-        data,
-        policy,
-        gamma,
-        &DatasetFeatures::of(data),
-        options,
-    )
+    workspace::with_cached(|ws| {
+        ws.estimate_with(
+            estimator,
+            data,
+            policy,
+            gamma,
+            &DatasetFeatures::of(data),
+            options,
+        )
+    })
 }
 
 /// The per-episode contributions `c_i ∈ R^{d×q}` of R, RB, G or GB (`docs/method.md` §3.7,
@@ -216,7 +226,9 @@ pub fn gradient_samples<P>(
 where
     P: DifferentiablePolicy + ?Sized,
 {
-    Workspace::new().gradient_samples(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+    workspace::with_cached(|ws| {
+        ws.gradient_samples(estimator, data, policy, gamma, &DatasetFeatures::of(data))
+    })
 }
 
 /// [`jacobian`] with an explicit reward source: `q = rewards.dim()` columns, column `r` the
@@ -233,7 +245,7 @@ where
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
 {
-    Workspace::new().jacobian(estimator, data, policy, gamma, rewards)
+    workspace::with_cached(|ws| ws.jacobian(estimator, data, policy, gamma, rewards))
 }
 
 /// [`estimate`] with an explicit reward source (`q = rewards.dim()`).
@@ -248,5 +260,5 @@ where
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
 {
-    Workspace::new().estimate(estimator, data, policy, gamma, rewards)
+    workspace::with_cached(|ws| ws.estimate(estimator, data, policy, gamma, rewards))
 }

@@ -74,6 +74,40 @@ pub struct Workspace {
     enac: EnacSolver,
 }
 
+/// Most `f64` values a per-thread cached [`Workspace`] keeps between calls of the free
+/// functions ([`estimate`](crate::estimate), [`jacobian`](crate::jacobian), …): 2²² (32 MiB),
+/// e.g. GB `estimate` on 1000 episodes × 50 steps in 20-D keeps about 1.6·10⁶. A call that needs
+/// more runs as before but releases its buffers when it returns.
+pub const CACHED_WORKSPACE_MAX_VALUES: usize = 1 << 22;
+
+thread_local! {
+    static CACHED: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::new());
+}
+
+/// Runs `f` with this thread's cached workspace: its buffers have the size of the previous
+/// call's, so a repeated call neither allocates nor zero-fills them (pages of a fresh
+/// allocation are faulted in and zeroed on first touch, a measurable part of a call). When the
+/// cache is in use further up this thread's stack (a rayon task started inside a call), or
+/// during thread teardown, `f` gets a fresh workspace. Results never depend on which: the
+/// kernels write every value before reading it.
+pub(crate) fn with_cached<R>(f: impl FnOnce(&mut Workspace) -> R) -> R {
+    let mut f = Some(f);
+    let cached = CACHED.try_with(|cell| {
+        let mut ws = cell.try_borrow_mut().ok()?;
+        let f = f.take()?;
+        let out = f(&mut ws);
+        if ws.retained_values() > CACHED_WORKSPACE_MAX_VALUES {
+            *ws = Workspace::new();
+        }
+        Some(out)
+    });
+    match (cached, f) {
+        (Ok(Some(out)), _) => out,
+        (_, Some(f)) => f(&mut Workspace::new()),
+        (_, None) => unreachable!("`f` ran and returned its value"),
+    }
+}
+
 /// Per-step buffers, one set per thread.
 #[derive(Default)]
 struct Scratch {
@@ -475,6 +509,30 @@ impl Workspace {
     /// An empty workspace; buffers grow on first use.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Values held by the buffers (their capacities), for [`with_cached`]'s limit.
+    fn retained_values(&self) -> usize {
+        let s = &self.scratch;
+        [
+            &self.gamma_pow,
+            &self.partials,
+            &self.totals,
+            &self.acc,
+            &self.contrib,
+            &self.per_episode,
+            &self.baseline,
+            &s.score,
+            &s.running,
+            &s.phi,
+            &s.ret,
+            &s.lhs,
+            &s.rhs,
+            &s.tmp,
+        ]
+        .iter()
+        .map(|v| v.capacity())
+        .sum()
     }
 
     fn prepare(&mut self, data: &Dataset, gamma: f64) {
@@ -1026,6 +1084,21 @@ fn gb_traverse<const KEEP: bool, P, W>(
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
 {
+    match gb_lanes(ctx.dims) {
+        Some(2) => {
+            return gb_traverse_lanes::<KEEP, 2, _, _>(ctx, s, episodes, partial, contrib, scores);
+        }
+        Some(4) => {
+            return gb_traverse_lanes::<KEEP, 4, _, _>(ctx, s, episodes, partial, contrib, scores);
+        }
+        Some(6) => {
+            return gb_traverse_lanes::<KEEP, 6, _, _>(ctx, s, episodes, partial, contrib, scores);
+        }
+        Some(_) => {
+            return gb_traverse_lanes::<KEEP, 8, _, _>(ctx, s, episodes, partial, contrib, scores);
+        }
+        None => {}
+    }
     let Dims { d, q, .. } = ctx.dims;
     let dq = d * q;
     let t_max = ctx.gamma_pow.len();
@@ -1121,6 +1194,144 @@ fn gb_traverse<const KEEP: bool, P, W>(
                 Par::Seq,
             );
             for (x, &c) in x_sum.iter_mut().zip(&*c_i) {
+                *x += c;
+            }
+        }
+    }
+}
+
+/// Lanes of GB's register-width traversal ([`gb_traverse_lanes`]): the smallest of 2, 4, 6, 8
+/// that holds `max(d, q)`, or `None` (blocked matrix products) above 8, where the products'
+/// fixed cost is small against their arithmetic.
+fn gb_lanes(dims: Dims) -> Option<usize> {
+    let widest = dims.d.max(dims.q);
+    (widest <= 8).then(|| widest.div_ceil(2).max(1) * 2)
+}
+
+/// `factor · v` in `L` lanes, zero beyond `v`'s length (`v.len() ≤ L`). Element by element,
+/// never a `memcpy` (what a plain copy loop becomes): a vector load right after the copy's
+/// narrower stores would stall on store forwarding.
+#[inline(always)]
+fn lanes<const L: usize>(v: &[f64], factor: f64) -> [f64; L] {
+    std::array::from_fn(|l| v.get(l).map_or(0.0, |&x| factor * x))
+}
+
+/// `acc[l] += a[l] · b` for every lane.
+#[inline(always)]
+fn axpy<const L: usize>(acc: &mut [f64; L], a: &[f64; L], b: f64) {
+    for l in 0..L {
+        acc[l] += a[l] * b;
+    }
+}
+
+/// [`gb_traverse`] for `max(d, q) ≤ L ≤ 8`: the same partial sums and outputs, accumulated at
+/// every step in episode order, in rows of `L` lanes (components `p` for `X_t`, `Y_t`, `W_t`,
+/// `Z_t`; reward columns `r` for `X_i`; lanes beyond `d` or `q` stay 0) that the compiler
+/// keeps in vector registers: no buffered per-step vectors and no matrix product calls, whose
+/// fixed cost exceeds their arithmetic at these sizes. Per time step the rows are
+/// `[X_t,r (q) ; Y_t,r (q) ; W_t ; Z_t]` (fast path) or `[Y_t,r (q) ; Z_t ; W_t]` (`KEEP`),
+/// copied into the partial's layout at the end of the chunk.
+fn gb_traverse_lanes<const KEEP: bool, const L: usize, P, W>(
+    ctx: &Ctx<'_, P, W>,
+    s: &mut Scratch,
+    episodes: Range<usize>,
+    partial: &mut [f64],
+    contrib: &mut [f64],
+    scores: &mut [f64],
+) where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { d, q, .. } = ctx.dims;
+    let dq = d * q;
+    let t_max = ctx.gamma_pow.len();
+    let stride_p = EPISODES_PER_CHUNK * t_max;
+    let rows = if KEEP { q + 2 } else { 2 * q + 2 };
+    let n_episodes = episodes.len();
+    s.size(d, q);
+    let acc = sized(&mut s.tmp, t_max * rows * L);
+    acc.fill(0.0);
+    let (acc, _) = acc.as_chunks_mut::<L>();
+    let x_rows = sized(&mut s.lhs, d * L);
+    let (x_rows, _) = x_rows.as_chunks_mut::<L>();
+    for (k, i) in episodes.enumerate() {
+        let ep = ctx.data.episode(i);
+        let mut running = [0.0; L];
+        x_rows.fill([0.0; L]);
+        for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+            let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+            let f = lanes::<L>(phi, w);
+            let g = lanes::<L>(&s.score, 1.0);
+            let mut sq = [0.0; L];
+            for l in 0..L {
+                running[l] += g[l];
+                sq[l] = running[l] * running[l];
+            }
+            let at = &mut acc[t * rows..(t + 1) * rows];
+            if KEEP {
+                let (ys, rest) = at.split_at_mut(q);
+                for (y, &fr) in ys.iter_mut().zip(&f) {
+                    axpy(y, &sq, fr);
+                }
+                axpy(&mut rest[0], &sq, 1.0);
+                axpy(&mut rest[1], &running, 1.0);
+                for (x, &sp) in x_rows.iter_mut().zip(&running) {
+                    axpy(x, &f, sp);
+                }
+                let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
+                for (slot, &v) in kept.zip(&running[..d]) {
+                    *slot = v;
+                }
+            } else {
+                let (xs, rest) = at.split_at_mut(q);
+                let (ys, rest) = rest.split_at_mut(q);
+                for ((x, y), &fr) in xs.iter_mut().zip(ys.iter_mut()).zip(&f) {
+                    axpy(x, &running, fr);
+                    axpy(y, &sq, fr);
+                }
+                axpy(&mut rest[0], &running, 1.0);
+                axpy(&mut rest[1], &sq, 1.0);
+            }
+        }
+        if !KEEP {
+            continue;
+        }
+        for t in ep.len()..t_max {
+            let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
+            kept.take(d).for_each(|v| *v = 0.0);
+        }
+        let c_i = &mut contrib[k * dq..(k + 1) * dq];
+        for (c_row, x) in c_i.chunks_exact_mut(q).zip(&*x_rows) {
+            c_row.copy_from_slice(&x[..q]);
+        }
+    }
+    // Into the partial's layout (gb_partial_len): T_max column-major blocks, then with `KEEP`
+    // W_t (T_max × d) and Σ_i X_i, which is added here in episode order.
+    let wu = if KEEP { d } else { 2 * d };
+    let block = wu * (q + 1);
+    let (blocks, rest) = partial.split_at_mut(t_max * block);
+    for (t, block_t) in blocks.chunks_exact_mut(block).enumerate() {
+        let at = &acc[t * rows..(t + 1) * rows];
+        for (col, r) in block_t.chunks_exact_mut(wu).zip(0..) {
+            if KEEP {
+                // Column r < q: Y_t,r; column q: Z_t.
+                col.copy_from_slice(&at[r][..d]);
+            } else if r < q {
+                col[..d].copy_from_slice(&at[r][..d]);
+                col[d..].copy_from_slice(&at[q + r][..d]);
+            } else {
+                col[..d].copy_from_slice(&at[2 * q][..d]);
+                col[d..].copy_from_slice(&at[2 * q + 1][..d]);
+            }
+        }
+    }
+    if KEEP {
+        let (w_sums, x_sum) = rest.split_at_mut(t_max * d);
+        for (w_t, at) in w_sums.chunks_exact_mut(d).zip(acc.chunks_exact(rows)) {
+            w_t.copy_from_slice(&at[q + 1][..d]);
+        }
+        for c_i in contrib[..n_episodes * dq].chunks_exact(dq) {
+            for (x, &c) in x_sum.iter_mut().zip(c_i) {
                 *x += c;
             }
         }

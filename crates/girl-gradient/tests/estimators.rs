@@ -336,6 +336,56 @@ proptest! {
     }
 }
 
+/// `estimate`'s D, standard errors and covariances against the textbook contributions.
+fn check_estimate_against_textbook(
+    estimator: Estimator,
+    data: &Dataset,
+    policy: &GaussianPolicy,
+    gamma: f64,
+) {
+    let c = textbook_contributions(estimator, data, policy, gamma);
+    let (n, d, q) = (c.len(), policy.n_params(), data.feature_dim());
+    let nf = n as f64;
+    let mean = |p: usize, r: usize| c.iter().map(|ci| ci[p][r]).sum::<f64>() / nf;
+    let est = estimate(estimator, data, policy, gamma).unwrap();
+    let expected_d = Mat::from_fn(d, q, &mean);
+    assert_close(&est.jacobian, &expected_d, 1e-11, 1e-12, "estimate's D");
+    let stderr = est.stderr.as_ref().expect("N ≥ 2");
+    let cov = est.covariance.as_ref().expect("N ≥ 2");
+    assert_eq!(cov.len(), q);
+    for r in 0..q {
+        let expected_cov = Mat::from_fn(d, d, |a, b| {
+            let (ma, mb) = (mean(a, r), mean(b, r));
+            c.iter()
+                .map(|ci| (ci[a][r] - ma) * (ci[b][r] - mb))
+                .sum::<f64>()
+                / (nf - 1.0)
+        });
+        assert_close(&cov[r], &expected_cov, 1e-11, 1e-12, "covariance");
+        for p in 0..d {
+            let se = (expected_cov[(p, p)] / nf).sqrt();
+            assert!((stderr[(p, r)] - se).abs() <= 1e-11 * se.max(1e-12));
+        }
+    }
+}
+
+#[test]
+fn wide_problems_take_gb_blocked_products_and_match_the_textbook() {
+    // max(d, q) > 8: GB's traversal uses blocked matrix products instead of register lanes
+    // (d = 12 with q = 3; d = 2 with q = 10), on variable-length episodes.
+    for (n, m, q) in [(3, 4, 3), (2, 1, 10)] {
+        let (data, policy) = random_problem(17, n, m, q, 40, 9, false);
+        assert!(policy.n_params().max(q) > 8);
+        let gamma = 0.95;
+        for estimator in [Estimator::Gpomdp, Estimator::GpomdpBaseline] {
+            let expected = textbook_jacobian(estimator, &data, &policy, gamma);
+            let fast = jacobian(estimator, &data, &policy, gamma).unwrap();
+            assert_close(&fast, &expected, 1e-11, 1e-12, estimator.long_name());
+            check_estimate_against_textbook(estimator, &data, &policy, gamma);
+        }
+    }
+}
+
 #[test]
 fn standard_errors_match_the_textbook_contributions() {
     let (data, policy) = random_problem(7, 2, 2, 3, 9, 7, false);
@@ -855,12 +905,34 @@ fn parallel_problem() -> (Dataset, GaussianPolicy) {
 #[test]
 fn results_are_bit_identical_for_1_2_and_4_threads() {
     let (data, policy) = parallel_problem();
+    assert_bit_identical_for_1_2_and_4_threads(&data, &policy, &Estimator::ALL);
+    // GB's blocked-product route (max(d, q) > 8), above the parallel threshold too.
+    let (data, policy) = random_problem(
+        43,
+        3,
+        4,
+        3,
+        5 * girl_gradient::EPISODES_PER_CHUNK / 2,
+        60,
+        false,
+    );
+    assert!(data.n_episodes() > 2 * girl_gradient::EPISODES_PER_CHUNK && policy.n_params() > 8);
+    let work = data.total_steps() * (policy.n_params() + 1) * (data.feature_dim() + 1);
+    assert!(work >= girl_gradient::PARALLEL_MIN_WORK, "work {work}");
+    assert_bit_identical_for_1_2_and_4_threads(&data, &policy, &[Estimator::GpomdpBaseline]);
+}
+
+fn assert_bit_identical_for_1_2_and_4_threads(
+    data: &Dataset,
+    policy: &GaussianPolicy,
+    estimators: &[Estimator],
+) {
     let gamma = 0.97;
-    for estimator in Estimator::ALL {
+    for &estimator in estimators {
         let run = |threads: usize| {
             pool(threads).install(|| {
-                let d = jacobian(estimator, &data, &policy, gamma).unwrap();
-                let e = estimate(estimator, &data, &policy, gamma).unwrap();
+                let d = jacobian(estimator, data, policy, gamma).unwrap();
+                let e = estimate(estimator, data, policy, gamma).unwrap();
                 (d, e)
             })
         };

@@ -356,6 +356,9 @@ impl DifferentiablePolicy for GaussianPolicy {
         self.log_normalizer - 0.5 * quad
     }
 
+    // Inlined into the estimators' per-step loops (a call with this function's stack frame
+    // cost about as much as the rest of a 5-D GB step); the general case stays out of line.
+    #[inline]
     fn score(&self, state: &[f64], action: &[f64], out: &mut [f64]) {
         // The paper's LQR expert (diagonal gain, diagonal Σ): g_p = s_p (a_p − θ_p s_p)/σ²_p
         // needs no temporaries; this is the estimators' hot path.
@@ -370,6 +373,15 @@ impl DifferentiablePolicy for GaussianPolicy {
             }
             return;
         }
+        self.score_general(state, action, out);
+    }
+}
+
+impl GaussianPolicy {
+    /// [`DifferentiablePolicy::score`] for every mean model and covariance but the diagonal
+    /// fast path.
+    #[inline(never)]
+    fn score_general(&self, state: &[f64], action: &[f64], out: &mut [f64]) {
         let mut r = [0.0f64; MAX_ACTION_DIM];
         let mut diff = [0.0f64; MAX_ACTION_DIM];
         if let MeanModel::Features { basis, action_dim } = &self.mean {
