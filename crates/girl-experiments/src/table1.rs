@@ -261,7 +261,7 @@ pub struct Table1Run {
     /// first_order_gap`): a bound on `C(ω̂) − min C`.
     #[serde(default)]
     pub first_order_gap: Option<f64>,
-    /// `C(ω̂) = ½‖ĝ(ω̂)‖²` by the search's own estimator pass (paper-faithful GIRL) or at the
+    /// `C(ω̂) = ½‖ĝ(ω̂)‖²` by the search's own objective (paper-faithful GIRL) or at the
     /// QP's weights by the same pass (fast GIRL), untimed: the two are compared when the QP's
     /// minimizer is not unique.
     #[serde(default)]
@@ -438,7 +438,7 @@ pub struct Table1Row {
     /// Paper-faithful GIRL only: runs within 1e-6 of the fast mode.
     pub runs_matching_fast: usize,
     /// Paper-faithful GIRL only: the largest `(C(ω_paper) − C(ω_fast))/C(ω_fast)`, both by the
-    /// search's own estimator pass (negative: the search ended below the QP's point).
+    /// search's own objective (negative: the search ended below the QP's point).
     pub max_objective_excess: Option<f64>,
 }
 
@@ -923,7 +923,7 @@ pub fn report_section(
              until the returned value was first reached is in `table1.csv` \
              (`median_evaluations_to_best`). First-order certificate (the Frank–Wolfe gap \
              `∇C(ω̂)ᵀω̂ − min_j ∂C/∂ω_j`, a bound on `C(ω̂) − min C`): at most {fw:.2e}; the search's \
-             objective exceeds the QP's, scored by the same estimator pass, by at most {} \
+             objective exceeds the QP's, scored by the search's own objective, by at most {} \
              (relative). {failures} runs failed.",
             cfg.max_evaluations,
             runs.saturating_sub(cap + stalled),

@@ -23,6 +23,9 @@
 //!   into a caller's matrix. The free functions use a per-thread cached workspace (released
 //!   when it would retain more than [`CACHED_WORKSPACE_MAX_VALUES`] values), so repeated calls
 //!   do not reallocate either;
+//! - [`RewardLinearForm`]: an estimator as a fixed linear form in one scalar reward, evaluated in
+//!   double-double arithmetic ([`DoubleDouble`]), for searches that evaluate `ĝ` of thousands of
+//!   rewards on one dataset (paper-faithful GIRL, docs/method.md §5.3);
 //! - [`GradientSamples`]: per-episode contributions `c_i` (`D̂ = mean c_i`) and the full
 //!   `dq × dq` covariance of `vec(D̂)` ([`JacobianCovariance`], docs/method.md §11.1).
 //!
@@ -68,6 +71,7 @@ mod covariance;
 mod enac;
 mod error;
 mod estimator;
+mod reward_form;
 mod rewards;
 #[cfg(feature = "serde")]
 mod serde_impls;
@@ -84,6 +88,7 @@ pub use covariance::{
 pub use enac::ENAC_RELATIVE_TOLERANCE;
 pub use error::{GradientError, Quantity};
 pub use estimator::{Estimator, ParseEstimatorError};
+pub use reward_form::{DoubleDouble, RewardLinearForm, two_product, two_sum};
 pub use rewards::{DatasetFeatures, StepRewards};
 pub use workspace::{
     CACHED_WORKSPACE_MAX_VALUES, EPISODES_PER_CHUNK, PARALLEL_MIN_WORK, Workspace,

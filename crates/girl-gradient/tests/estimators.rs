@@ -3,8 +3,8 @@
 use faer::Mat;
 use faer::linalg::solvers::{DenseSolveCore, SolveLstsq};
 use girl_gradient::{
-    DatasetFeatures, Estimator, GradientError, Quantity, StepRewards, Workspace, estimate,
-    estimate_with_rewards, jacobian, jacobian_with_rewards,
+    DatasetFeatures, DoubleDouble, Estimator, GradientError, Quantity, RewardLinearForm,
+    StepRewards, Workspace, estimate, estimate_with_rewards, jacobian, jacobian_with_rewards,
 };
 use girl_mdp::{ActionSampler, Dataset, DatasetBuilder, Episode};
 use girl_policy::{DifferentiablePolicy, GaussianPolicy, MeanModel};
@@ -308,6 +308,10 @@ proptest! {
             assert_close(&fast, &expected, tol, 1e-12, estimator.long_name());
             assert_close(&reused, &fast, 0.0, 1.0, "workspace reuse");
             assert_close(&full.jacobian, &fast, 1e-12, 1e-12, "estimate vs jacobian");
+            // The estimator as a linear form in the rewards (built from its formula, not from
+            // the pass) gives the same D.
+            let form = RewardLinearForm::new(estimator, &data, &policy, gamma).unwrap();
+            assert_close(&form.jacobian(&data), &expected, tol, 1e-12, "linear form");
             prop_assert_eq!(full.n_episodes, n_episodes);
             prop_assert_eq!(full.estimator, estimator);
         }
@@ -383,6 +387,51 @@ fn wide_problems_take_gb_blocked_products_and_match_the_textbook() {
             assert_close(&fast, &expected, 1e-11, 1e-12, estimator.long_name());
             check_estimate_against_textbook(estimator, &data, &policy, gamma);
         }
+    }
+}
+
+/// The linear form evaluates the reward `Σ_r w_r φ_r` error-free up to double-double rounding:
+/// it equals `Σ_r w_r ĝ(φ_r)` (each `ĝ(φ_r)` unrounded) to ~1e-28 of the entries, where the
+/// estimators' plain passes agree only to ~1e-16.
+#[test]
+fn linear_form_evaluates_combined_rewards_in_double_double() {
+    let (data, policy) = random_problem(11, 3, 3, 4, 40, 30, true);
+    let w = [0.37, -1.21, 0.055, 2.3];
+    let d = policy.n_params();
+    for estimator in Estimator::ALL {
+        let form = RewardLinearForm::new(estimator, &data, &policy, 0.95).unwrap();
+        let mut combined = vec![DoubleDouble::ZERO; d];
+        let mut column = vec![DoubleDouble::ZERO; d];
+        let mut scale = 0.0f64;
+        for (r, &wr) in w.iter().enumerate() {
+            form.evaluate(
+                &data,
+                |ep, t| DoubleDouble::from_f64(ep.features(t)[r]),
+                &mut column,
+            );
+            for (c, g) in combined.iter_mut().zip(&column) {
+                *c = *c + g.mul_f64(wr);
+                scale = scale.max((g.to_f64() * wr).abs());
+            }
+        }
+        let mut direct = vec![DoubleDouble::ZERO; d];
+        let c = form.evaluate(
+            &data,
+            |ep, t| DoubleDouble::dot(ep.features(t), &w),
+            &mut direct,
+        );
+        for (a, b) in direct.iter().zip(&combined) {
+            let diff = (*a + b.mul_f64(-1.0)).to_f64().abs();
+            assert!(
+                diff <= 1e-26 * scale,
+                "{estimator:?}: {diff:e} vs scale {scale:e}"
+            );
+        }
+        let half_norm: f64 = 0.5 * direct.iter().map(|g| g.to_f64().powi(2)).sum::<f64>();
+        assert!(
+            (c - half_norm).abs() <= 1e-15 * half_norm,
+            "{estimator:?}: objective"
+        );
     }
 }
 

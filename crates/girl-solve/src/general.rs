@@ -1,8 +1,13 @@
 //! GIRL with a general parametric reward `R(s, a; ω)`: the paper-faithful, derivative-free mode
 //! of docs/method.md §5 (used for Table 1) and the general path for rewards non-linear in `ω`.
 //!
-//! One evaluation = one pass of the chosen policy-gradient estimator over all trajectories with
-//! the scalar reward `R(·; ω)`, giving `ĝ(ω)` and `C(ω) = ½‖ĝ(ω)‖²` (paper eq. (1), `x = y = 2`).
+//! One evaluation = the chosen policy-gradient estimator applied to the scalar reward `R(·; ω)`
+//! on every step of every trajectory, giving `ĝ(ω)` and `C(ω) = ½‖ĝ(ω)‖²` (paper eq. (1),
+//! `x = y = 2`). The estimator is used as its linear form in the rewards
+//! ([`girl_gradient::RewardLinearForm`]: the parts that do not depend on `ω` — scores,
+//! baseline denominators, eNAC's normal matrix — once per solve) and each evaluation is done in
+//! double-double arithmetic, so that the rounding of `C` does not limit the search
+//! (docs/method.md §5.3).
 //! The default optimizer is the paper's: COBYLA ([`Optimizer::Cobyla`], NLopt's algorithm
 //! through the `cobyla` crate) with the domain as constraints. On the simplex `Σω = 1` is met by
 //! parametrization, `ω_q = 1 − Σ_{i<q} ω_i`, and `ω ≥ 0` by the bounds `ω_i ∈ [0, 1]` (`i < q`)
@@ -29,7 +34,7 @@
 //! fixed-seed ChaCha8 stream), best objective returned.
 
 use faer::Mat;
-use girl_gradient::{Estimator, StepRewards, Workspace};
+use girl_gradient::{DoubleDouble, Estimator, RewardLinearForm, StepRewards, Workspace};
 use girl_mdp::{Dataset, Episode};
 use girl_policy::DifferentiablePolicy;
 use rand::RngExt;
@@ -50,6 +55,12 @@ pub trait ParametricReward: Sync {
 
     /// `R(s_t, a_t; ω)` for step `t` of `episode`.
     fn value(&self, episode: &Episode<'_>, t: usize, omega: &[f64]) -> f64;
+
+    /// `R(s_t, a_t; ω)` as a double-double `hi + lo`, for the search's compensated objective
+    /// (docs/method.md §5.3). Default: [`value`](Self::value) with `lo = 0`.
+    fn value_compensated(&self, episode: &Episode<'_>, t: usize, omega: &[f64]) -> DoubleDouble {
+        DoubleDouble::from_f64(self.value(episode, t, omega))
+    }
 
     /// `∂R(s_t, a_t; ω)/∂ω` into `out` (length `q`).
     fn gradient(&self, episode: &Episode<'_>, t: usize, omega: &[f64], out: &mut [f64]);
@@ -101,6 +112,12 @@ impl ParametricReward for LinearReward {
             .zip(omega)
             .map(|(f, w)| f * w)
             .sum()
+    }
+
+    /// `ωᵀφ` with every product and sum error-free (one rounding into `hi + lo`).
+    #[inline]
+    fn value_compensated(&self, episode: &Episode<'_>, t: usize, omega: &[f64]) -> DoubleDouble {
+        DoubleDouble::dot(episode.features(t), omega)
     }
 
     #[inline]
@@ -394,7 +411,7 @@ pub struct StartReport {
 pub struct GeneralGirlDiagnostics {
     /// The optimizer used.
     pub optimizer: Optimizer,
-    /// Total objective evaluations (estimator passes) over all starts.
+    /// Total objective evaluations (passes over the data) over all starts.
     pub evaluations: usize,
     /// Evaluations until the returned objective value was first reached: those of the starts
     /// before the best one plus the best start's [`StartReport::evaluations_to_best`].
@@ -444,7 +461,7 @@ pub const COBYLA_XTOL_REL: f64 = 1e-10;
 pub const COBYLA_FTOL_REL: f64 = 0.0;
 
 /// GIRL with a general reward, paper-faithful mode (docs/method.md §5.3): a derivative-free search
-/// (COBYLA by default) on `C(ω) = ½‖ĝ(ω)‖²`, one estimator pass per evaluation.
+/// (COBYLA by default) on `C(ω) = ½‖ĝ(ω)‖²`, one pass over all steps per evaluation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneralGirl {
     estimator: Estimator,
@@ -681,7 +698,8 @@ impl GeneralGirl {
         self.domain.check(q)
     }
 
-    /// `C(ω) = ½‖ĝ(ω)‖²` and `ĝ(ω)` (one estimator pass with the scalar reward `R(·; ω)`).
+    /// `C(ω) = ½‖ĝ(ω)‖²` and `ĝ(ω)`: the estimator applied to the scalar reward `R(·; ω)` on
+    /// every step, in double-double arithmetic ([`RewardLinearForm`]; docs/method.md §5.3).
     pub fn objective<P, R>(
         &self,
         data: &Dataset,
@@ -693,9 +711,8 @@ impl GeneralGirl {
         P: DifferentiablePolicy + ?Sized,
         R: ParametricReward + ?Sized,
     {
-        let mut ws = Workspace::new();
-        let mut g = Mat::zeros(policy.n_params(), 1);
-        self.evaluate(&mut ws, &mut g, data, policy, reward, omega)
+        let mut eval = self.evaluator(data, policy, reward)?;
+        Ok(eval.evaluate(data, reward, omega))
     }
 
     /// `∇_ω C = ĝ(ω)ᵀ ∂ĝ/∂ω`, with `∂ĝ/∂ω` (`d × q`) the estimator applied to the reward
@@ -726,30 +743,36 @@ impl GeneralGirl {
         Ok((c, grad))
     }
 
-    fn evaluate<P, R>(
-        &self,
-        ws: &mut Workspace,
-        g: &mut Mat<f64>,
-        data: &Dataset,
-        policy: &P,
-        reward: &R,
-        omega: &[f64],
-    ) -> Result<(f64, Vec<f64>)>
+    /// The objective's linear form `κ` of this estimator on `data` (computed once per solve).
+    /// A score that is not finite is reported where it occurs, by the estimator's own pass.
+    fn evaluator<P, R>(&self, data: &Dataset, policy: &P, reward: &R) -> Result<Evaluator>
     where
         P: DifferentiablePolicy + ?Sized,
         R: ParametricReward + ?Sized,
     {
-        ws.jacobian_into(
-            self.estimator,
-            data,
-            policy,
-            self.gamma,
-            &ScalarReward { reward, omega },
-            g.as_mut(),
-        )?;
-        let gv: Vec<f64> = (0..g.nrows()).map(|i| g[(i, 0)]).collect();
-        let c = 0.5 * gv.iter().map(|x| x * x).sum::<f64>();
-        Ok((c, gv))
+        match RewardLinearForm::new(self.estimator, data, policy, self.gamma) {
+            Ok(form) => Ok(Evaluator {
+                gradient: vec![DoubleDouble::ZERO; form.n_params()],
+                form,
+            }),
+            Err(e) => {
+                // Locate the step through the pass (its error names it).
+                let centre = self.domain.centre(reward.n_params());
+                let mut g = Mat::zeros(policy.n_params(), 1);
+                Workspace::new().jacobian_into(
+                    self.estimator,
+                    data,
+                    policy,
+                    self.gamma,
+                    &ScalarReward {
+                        reward,
+                        omega: &centre,
+                    },
+                    g.as_mut(),
+                )?;
+                Err(e.into())
+            }
+        }
     }
 
     /// Runs the search (see the module docs) and returns the best start.
@@ -769,18 +792,14 @@ impl GeneralGirl {
         while starts.len() < n_starts {
             starts.push(self.domain.draw(q, &mut rng));
         }
-        let mut ws = Workspace::new();
-        let mut g = Mat::zeros(policy.n_params(), 1);
+        let mut eval = self.evaluator(data, policy, reward)?;
         let mut reports = Vec::with_capacity(n_starts);
         let mut best: Option<(usize, Vec<f64>)> = None; // (report index, gradient)
         for z0 in starts {
             let outcome = match self.optimizer {
                 Optimizer::Cobyla => {
-                    let mut f = |omega: &[f64]| -> Result<f64> {
-                        Ok(self
-                            .evaluate(&mut ws, &mut g, data, policy, reward, omega)?
-                            .0)
-                    };
+                    let mut f =
+                        |omega: &[f64]| -> Result<f64> { Ok(eval.evaluate(data, reward, omega).0) };
                     self.cobyla(&mut f, &z0)?
                 }
                 Optimizer::NelderMead => {
@@ -790,9 +809,7 @@ impl GeneralGirl {
                     let penalize = self.outside_penalty && self.domain != Domain::Unconstrained;
                     let mut f = |z: &[f64]| -> Result<f64> {
                         let omega = self.domain.map(z);
-                        let c = self
-                            .evaluate(&mut ws, &mut g, data, policy, reward, &omega)?
-                            .0;
+                        let c = eval.evaluate(data, reward, &omega).0;
                         if !penalize {
                             return Ok(c);
                         }
@@ -814,8 +831,7 @@ impl GeneralGirl {
             // COBYLA ends on the domain up to rounding (its constraints are linear, so modelled
             // exactly); the map (projection, clip) removes that rounding.
             let weights = self.domain.map(&outcome.x);
-            let (objective, grad) =
-                self.evaluate(&mut ws, &mut g, data, policy, reward, &weights)?;
+            let (objective, grad) = eval.evaluate(data, reward, &weights);
             let first_order_gap = self.first_order_gap(data, policy, reward, &weights)?;
             reports.push(StartReport {
                 start: z0,
@@ -979,6 +995,29 @@ fn frank_wolfe_gap(domain: &Domain, g: &[f64], omega: &[f64]) -> f64 {
     };
     // Rounding can make it slightly negative at an exact optimum.
     (at - best_vertex).max(0.0)
+}
+
+/// [`GeneralGirl`]'s objective: the estimator's linear form and a buffer for `ĝ`.
+struct Evaluator {
+    form: RewardLinearForm,
+    gradient: Vec<DoubleDouble>,
+}
+
+impl Evaluator {
+    /// `(C(ω), ĝ(ω))`, `C` from the unrounded `ĝ`.
+    fn evaluate<R: ParametricReward + ?Sized>(
+        &mut self,
+        data: &Dataset,
+        reward: &R,
+        omega: &[f64],
+    ) -> (f64, Vec<f64>) {
+        let c = self.form.evaluate(
+            data,
+            |ep, t| reward.value_compensated(ep, t, omega),
+            &mut self.gradient,
+        );
+        (c, self.gradient.iter().map(|g| g.to_f64()).collect())
+    }
 }
 
 struct NmOutcome {

@@ -17,7 +17,8 @@
 //! - [`Girl`], linear GIRL on a cached `D`, docs/method.md §5 (exact active-set QP for `x = 2`,
 //!   simplex-method LP for `x ∈ {1, ∞}`);
 //! - [`GeneralGirl`], GIRL with a general reward [`ParametricReward`] (paper-faithful
-//!   Nelder–Mead mode of docs/method.md §5, one `girl-gradient` estimator pass per evaluation);
+//!   mode of docs/method.md §5.3: COBYLA, each evaluation the estimator applied to `R(·; ω)` on
+//!   every step in double-double arithmetic);
 //! - [`SigmaGirl`], Σ-GIRL (docs/method.md §11): the covariance-weighted residual with its
 //!   asymptotic χ² test ([`chi2`]); [`IntentionClustering`], EM clustering of agents by
 //!   intention on their Σ-GIRL losses;
@@ -76,6 +77,8 @@ pub use general::{
     Optimizer, ParametricReward, SearchTermination, SimplexConstraints, StartReport,
 };
 pub use girl::{Girl, GirlDiagnostics, GirlNorm, GirlResult, GirlTermination};
+/// The double-double number of [`ParametricReward::value_compensated`].
+pub use girl_gradient::DoubleDouble;
 pub use linalg::RANK_EPS;
 pub use lspi::{
     DEFAULT_LSPI_MAX_ITERATIONS, DEFAULT_LSPI_RIDGE, DEFAULT_LSPI_WEIGHT_TOLERANCE, GreedyPolicy,

@@ -376,3 +376,30 @@ fn cobyla_converges_to_the_qp_optimum_on_table1_data() {
     }
     eprintln!("COBYLA on Table 1 data: largest gap {worst:.1e}, most evaluations {max_evals}");
 }
+
+#[test]
+fn cobyla_resolves_an_ill_conditioned_interior_optimum() {
+    // Table 1's slowest run (its dataset 5 at seed 2016: the seed below; N = 10, RB): an interior
+    // optimum whose Hessian on the simplex has eigenvalues 3.6e3 … 2.7e6. With the objective
+    // rounded in plain f64 (noise 2e-11 at C ≈ 896) COBYLA's linear models stalled 2.07e-6 from
+    // the QP's point; the double-double objective (docs/method.md §5.3) brings it within 1e-6.
+    let w = [0.0188, 0.2683, 0.0816, 0.5197, 0.1116];
+    let lqr = Lqr::paper(5).unwrap();
+    let policy = lqr.expert_policy(&w, 1.0).unwrap();
+    let data = lqr.simulate(&policy, 1000, 0x6c81_6ff6_b68f_38ae).unwrap();
+    let prefix = data.prefix(10).unwrap();
+    let est = Estimator::ReinforceBaseline;
+    let d = girl_gradient::jacobian(est, &prefix, &policy, 0.9).unwrap();
+    let fast = Girl::new().solve_with_data(&d, &prefix).unwrap();
+    assert!(fast.weights.iter().all(|&v| v > 0.1), "interior optimum");
+    let slow = GeneralGirl::new(est, 0.9)
+        .solve(&prefix, &policy, &LinearReward::of(&prefix))
+        .unwrap();
+    assert!(slow.diagnostics.termination.converged());
+    let gap = linf(&slow.weights, &fast.weights);
+    eprintln!(
+        "ill-conditioned RB run: gap {gap:.2e} after {} evaluations",
+        slow.diagnostics.evaluations
+    );
+    assert!(gap < 1e-6, "gap {gap}");
+}
