@@ -272,7 +272,7 @@ pub(crate) fn print_json<T: Serialize + ?Sized>(value: &T) -> CliResult<()> {
 
 /// Demonstrations and the discount stored with them, if any.
 pub(crate) struct Demonstrations {
-    pub(crate) data: Dataset,
+    pub(crate) data: Dataset<'static>,
     /// A scalar `gamma` array in an `.npz`.
     pub(crate) npz_gamma: Option<f64>,
 }

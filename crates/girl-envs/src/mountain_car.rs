@@ -397,7 +397,7 @@ impl Default for MountainCar {
 pub struct Demonstrations {
     /// The episodes (states `[p, v]`, actions, the reward features of the pre-step state,
     /// terminal flags).
-    pub dataset: Dataset,
+    pub dataset: Dataset<'static>,
     /// The state after the last step of each episode: `n_episodes × 2`, row-major.
     pub final_states: Vec<f64>,
 }
@@ -633,7 +633,7 @@ impl MountainCar {
         policy: &P,
         n_episodes: usize,
         seed: u64,
-    ) -> Result<Dataset> {
+    ) -> Result<Dataset<'static>> {
         let mut rng = girl_mdp::rng::stream(seed, 0);
         Ok(self
             .rollouts(policy, n_episodes, MAX_EPISODE_STEPS, &mut rng)?

@@ -16,7 +16,7 @@ use girl_mdp::Dataset;
 use girl_policy::GaussianPolicy;
 use rayon::{ThreadPool, ThreadPoolBuilder};
 
-fn paper_problem(dim: usize, episodes: usize) -> (Lqr, GaussianPolicy, Dataset) {
+fn paper_problem(dim: usize, episodes: usize) -> (Lqr, GaussianPolicy, Dataset<'static>) {
     let lqr = Lqr::paper(dim).expect("paper LQR");
     let weights = vec![1.0 / dim as f64; dim];
     let policy = lqr.expert_policy(&weights, 1.0).expect("expert policy");

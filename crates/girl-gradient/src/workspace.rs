@@ -244,7 +244,7 @@ struct Dims {
 
 /// The arguments of one call, validated.
 struct Ctx<'a, P: ?Sized, W: ?Sized> {
-    data: &'a Dataset,
+    data: &'a Dataset<'a>,
     policy: &'a P,
     rewards: &'a W,
     dims: Dims,

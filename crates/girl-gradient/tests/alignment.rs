@@ -37,7 +37,7 @@ fn vec_at(values: &[f64], offset: usize, pool: &mut Vec<Vec<f64>>) -> Option<Vec
 }
 
 /// A copy of `data` whose arrays start `offset` bytes past a 64-byte boundary.
-fn copied_at(data: &Dataset, offset: usize, pool: &mut Vec<Vec<f64>>) -> Option<Dataset> {
+fn copied_at(data: &Dataset, offset: usize, pool: &mut Vec<Vec<f64>>) -> Option<Dataset<'static>> {
     let states = vec_at(data.states(), offset, pool)?;
     let actions = vec_at(data.actions(), offset, pool)?;
     let features = vec_at(data.features(), offset, pool)?;
@@ -93,7 +93,7 @@ fn fingerprint(est: Estimator, data: &Dataset, policy: &GaussianPolicy, gamma: f
     bits
 }
 
-fn lqr_case(dim: usize, episodes: usize, horizon: usize) -> (Dataset, GaussianPolicy) {
+fn lqr_case(dim: usize, episodes: usize, horizon: usize) -> (Dataset<'static>, GaussianPolicy) {
     let lqr = Lqr::builder(dim)
         .gamma(0.95)
         .horizon(horizon)

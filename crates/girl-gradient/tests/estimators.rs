@@ -23,7 +23,7 @@ fn random_problem(
     n_episodes: usize,
     max_len: usize,
     diagonal: bool,
-) -> (Dataset, GaussianPolicy) {
+) -> (Dataset<'static>, GaussianPolicy) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let policy = if diagonal {
         assert_eq!(n, m);
@@ -935,7 +935,7 @@ fn pool(threads: usize) -> rayon::ThreadPool {
 }
 
 /// A problem large enough for the parallel path: several chunks and work above the threshold.
-fn parallel_problem() -> (Dataset, GaussianPolicy) {
+fn parallel_problem() -> (Dataset<'static>, GaussianPolicy) {
     let (data, policy) = random_problem(
         41,
         3,

@@ -116,7 +116,7 @@ fn strongly_coupled_diagonal_gain_case() -> Case {
 }
 
 /// The episodes of `a` followed by those of `b`.
-fn concat(a: &Dataset, b: &Dataset) -> Dataset {
+fn concat(a: &Dataset, b: &Dataset) -> Dataset<'static> {
     let mut builder = DatasetBuilder::new(a.state_dim(), a.action_dim(), a.feature_dim());
     builder.reserve(a.total_steps() + b.total_steps());
     for data in [a, b] {

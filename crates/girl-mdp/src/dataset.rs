@@ -1,3 +1,5 @@
+use std::borrow::Cow;
+
 use crate::{Field, MdpError, Result};
 
 /// A set of episodes stored column-wise.
@@ -8,18 +10,23 @@ use crate::{Field, MdpError, Result};
 /// pre-step state). Episode `i` covers global steps `offsets[i] .. offsets[i+1]`; `terminal[i]`
 /// says whether it ended in a terminal state (as opposed to being truncated).
 ///
-/// Invariants, checked by [`Dataset::new`]: at least one episode, every episode non-empty,
-/// positive dimensions, array lengths consistent with the offsets, every value finite.
-/// Episodes may have different lengths. Discrete actions are stored as integral `f64` in a
-/// one-dimensional action.
+/// Invariants, checked by [`Dataset::new`] and [`Dataset::borrowed`]: at least one episode,
+/// every episode non-empty, positive dimensions, array lengths consistent with the offsets,
+/// every value finite. Episodes may have different lengths. Discrete actions are stored as
+/// integral `f64` in a one-dimensional action.
+///
+/// The three value arrays are either owned (`Dataset<'static>`, from [`Dataset::new`], the file
+/// readers and the simulators) or borrowed from the caller for `'a` ([`Dataset::borrowed`]:
+/// e.g. NumPy buffers read in place by the Python bindings, no copy);
+/// [`into_owned`](Dataset::into_owned) copies a borrowed one. Both read the same way.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Dataset {
+pub struct Dataset<'a> {
     state_dim: usize,
     action_dim: usize,
     feature_dim: usize,
-    states: Vec<f64>,
-    actions: Vec<f64>,
-    features: Vec<f64>,
+    states: Cow<'a, [f64]>,
+    actions: Cow<'a, [f64]>,
+    features: Cow<'a, [f64]>,
     offsets: Vec<usize>,
     terminal: Vec<bool>,
 }
@@ -92,23 +99,35 @@ impl<'a> Episode<'a> {
     }
 }
 
+/// The first non-finite entry of `values` (`dim` per step), named by episode, step and
+/// component. Blocks are scanned with a branch-free OR (vectorized), the entry located only in
+/// a block that has one.
 fn check_finite(field: Field, values: &[f64], dim: usize, offsets: &[usize]) -> Result<()> {
-    if let Some(k) = values.iter().position(|v| !v.is_finite()) {
-        let global_step = k / dim;
-        // offsets is sorted: the episode is the last offset <= global_step.
-        let episode = offsets.partition_point(|&o| o <= global_step) - 1;
-        return Err(MdpError::NonFinite {
-            field,
-            episode,
-            step: global_step - offsets[episode],
-            component: k % dim,
-            value: values[k],
-        });
-    }
-    Ok(())
+    const BLOCK: usize = 1024;
+    let Some(block) = values
+        .chunks(BLOCK)
+        .position(|c| c.iter().fold(false, |bad, v| bad | !v.is_finite()))
+    else {
+        return Ok(());
+    };
+    let k = block * BLOCK
+        + values[block * BLOCK..]
+            .iter()
+            .position(|v| !v.is_finite())
+            .unwrap_or(0);
+    let global_step = k / dim;
+    // offsets is sorted: the episode is the last offset <= global_step.
+    let episode = offsets.partition_point(|&o| o <= global_step) - 1;
+    Err(MdpError::NonFinite {
+        field,
+        episode,
+        step: global_step - offsets[episode],
+        component: k % dim,
+        value: values[k],
+    })
 }
 
-impl Dataset {
+impl Dataset<'static> {
     /// Builds a dataset from concatenated arrays, validating every invariant listed on
     /// [`Dataset`]. `offsets` has `N + 1` entries, `offsets[0] = 0`, strictly increasing,
     /// `offsets[N] = total_steps`; `terminal` has `N` entries.
@@ -120,6 +139,95 @@ impl Dataset {
         states: Vec<f64>,
         actions: Vec<f64>,
         features: Vec<f64>,
+        offsets: Vec<usize>,
+        terminal: Vec<bool>,
+    ) -> Result<Self> {
+        Dataset::validated(
+            [state_dim, action_dim, feature_dim],
+            [states.into(), actions.into(), features.into()],
+            offsets,
+            terminal,
+        )
+    }
+}
+
+impl<'a> Dataset<'a> {
+    /// [`Dataset::new`] over the caller's `states`, `actions` and `features`, borrowed for `'a`
+    /// instead of moved (no copy; the same checks and errors). `offsets` and `terminal` are
+    /// small and owned.
+    ///
+    /// ```
+    /// use girl_mdp::Dataset;
+    /// let (states, actions, features) = ([0.0, 1.0, 2.0], [0.5, 0.5, 0.5], [1.0, 1.0, 0.0]);
+    /// let data = Dataset::borrowed(1, 1, 1, &states, &actions, &features, vec![0, 2, 3], vec![false; 2])?;
+    /// assert_eq!(data.episode(1).state(0), &[2.0]);
+    /// assert!(std::ptr::eq(data.states(), &states[..]));
+    /// let owned: Dataset<'static> = data.clone().into_owned();
+    /// assert_eq!(owned, data);
+    /// # Ok::<(), girl_mdp::MdpError>(())
+    /// ```
+    #[allow(clippy::too_many_arguments)]
+    pub fn borrowed(
+        state_dim: usize,
+        action_dim: usize,
+        feature_dim: usize,
+        states: &'a [f64],
+        actions: &'a [f64],
+        features: &'a [f64],
+        offsets: Vec<usize>,
+        terminal: Vec<bool>,
+    ) -> Result<Self> {
+        Dataset::validated(
+            [state_dim, action_dim, feature_dim],
+            [states.into(), actions.into(), features.into()],
+            offsets,
+            terminal,
+        )
+    }
+
+    /// The same dataset owning its values (a borrowed one is copied, an owned one moved).
+    pub fn into_owned(self) -> Dataset<'static> {
+        Dataset {
+            state_dim: self.state_dim,
+            action_dim: self.action_dim,
+            feature_dim: self.feature_dim,
+            states: Cow::Owned(self.states.into_owned()),
+            actions: Cow::Owned(self.actions.into_owned()),
+            features: Cow::Owned(self.features.into_owned()),
+            offsets: self.offsets,
+            terminal: self.terminal,
+        }
+    }
+
+    /// Whether the values are borrowed ([`Dataset::borrowed`]) rather than owned.
+    pub fn is_borrowed(&self) -> bool {
+        matches!(self.states, Cow::Borrowed(_))
+    }
+
+    /// [`Dataset::new`] with each of `states`, `actions` and `features` owned or borrowed
+    /// (what [`formats::dataset_from_arrays`](crate::formats::dataset_from_arrays) hands over).
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_cow(
+        state_dim: usize,
+        action_dim: usize,
+        feature_dim: usize,
+        states: Cow<'a, [f64]>,
+        actions: Cow<'a, [f64]>,
+        features: Cow<'a, [f64]>,
+        offsets: Vec<usize>,
+        terminal: Vec<bool>,
+    ) -> Result<Self> {
+        Dataset::validated(
+            [state_dim, action_dim, feature_dim],
+            [states, actions, features],
+            offsets,
+            terminal,
+        )
+    }
+
+    fn validated(
+        [state_dim, action_dim, feature_dim]: [usize; 3],
+        [states, actions, features]: [Cow<'a, [f64]>; 3],
         offsets: Vec<usize>,
         terminal: Vec<bool>,
     ) -> Result<Self> {
@@ -148,9 +256,9 @@ impl Dataset {
         let n_episodes = offsets.len() - 1;
         let total = offsets[n_episodes];
         for (field, values, dim) in [
-            (Field::State, &states, state_dim),
-            (Field::Action, &actions, action_dim),
-            (Field::Feature, &features, feature_dim),
+            (Field::State, &*states, state_dim),
+            (Field::Action, &*actions, action_dim),
+            (Field::Feature, &*features, feature_dim),
         ] {
             if values.len() != total * dim {
                 return Err(MdpError::ArrayLength {
@@ -272,7 +380,7 @@ impl Dataset {
 
     /// The first `n` episodes as a new dataset (used for the paper's "prefixes of one large
     /// dataset" protocol). Errors if `n` is 0 or larger than `n_episodes()`.
-    pub fn prefix(&self, n: usize) -> Result<Dataset> {
+    pub fn prefix(&self, n: usize) -> Result<Dataset<'static>> {
         if n == 0 {
             return Err(MdpError::EmptyDataset);
         }
@@ -287,9 +395,9 @@ impl Dataset {
             state_dim: self.state_dim,
             action_dim: self.action_dim,
             feature_dim: self.feature_dim,
-            states: self.states[..steps * self.state_dim].to_vec(),
-            actions: self.actions[..steps * self.action_dim].to_vec(),
-            features: self.features[..steps * self.feature_dim].to_vec(),
+            states: self.states[..steps * self.state_dim].to_vec().into(),
+            actions: self.actions[..steps * self.action_dim].to_vec().into(),
+            features: self.features[..steps * self.feature_dim].to_vec().into(),
             offsets: self.offsets[..=n].to_vec(),
             terminal: self.terminal[..n].to_vec(),
         })
@@ -297,13 +405,17 @@ impl Dataset {
 
     /// The same episodes with the reward features replaced by `features`
     /// (`total_steps × feature_dim` values, validated like [`Dataset::new`]).
-    pub fn with_features(&self, feature_dim: usize, features: Vec<f64>) -> Result<Dataset> {
+    pub fn with_features(
+        &self,
+        feature_dim: usize,
+        features: Vec<f64>,
+    ) -> Result<Dataset<'static>> {
         Dataset::new(
             self.state_dim,
             self.action_dim,
             feature_dim,
-            self.states.clone(),
-            self.actions.clone(),
+            self.states.to_vec(),
+            self.actions.to_vec(),
             features,
             self.offsets.clone(),
             self.terminal.clone(),
@@ -406,7 +518,7 @@ impl DatasetBuilder {
     }
 
     /// Validates and returns the dataset. Steps pushed after the last `end_episode` are an error.
-    pub fn build(self) -> Result<Dataset> {
+    pub fn build(self) -> Result<Dataset<'static>> {
         let steps = self.states.len() / self.state_dim.max(1);
         if steps != self.offsets[self.offsets.len() - 1] {
             return Err(MdpError::InvalidOffsets {
@@ -433,7 +545,7 @@ impl DatasetBuilder {
 mod tests {
     use super::*;
 
-    fn two_episodes() -> Dataset {
+    fn two_episodes() -> Dataset<'static> {
         // Episode 0: 2 steps, episode 1: 3 steps; n = 2, m = 1, q = 2.
         Dataset::new(
             2,
@@ -488,6 +600,82 @@ mod tests {
             } => assert!(value.is_nan()),
             other => panic!("unexpected {other:?}"),
         }
+    }
+
+    /// The blocked scan finds the first non-finite value anywhere: in the first block, past a
+    /// block boundary, in the last partial block; a borrowed dataset reports the same error.
+    #[test]
+    fn non_finite_values_are_found_past_block_boundaries() {
+        let total = 3000; // three blocks of 1024 values and a partial one at dim 1
+        for (k, bad) in [
+            (0, f64::NAN),
+            (1023, f64::INFINITY),
+            (1024, f64::NAN),
+            (2999, f64::NEG_INFINITY),
+        ] {
+            let mut states = vec![0.5; total];
+            states[k] = bad;
+            if k + 7 < total {
+                states[k + 7] = f64::NAN; // a later one is not the one named
+            }
+            let (actions, features) = (vec![0.0; total], vec![0.0; total]);
+            let offsets = vec![0, 1000, total];
+            let owned = Dataset::new(
+                1,
+                1,
+                1,
+                states.clone(),
+                actions.clone(),
+                features.clone(),
+                offsets.clone(),
+                vec![false; 2],
+            )
+            .unwrap_err();
+            let borrowed = Dataset::borrowed(
+                1,
+                1,
+                1,
+                &states,
+                &actions,
+                &features,
+                offsets,
+                vec![false; 2],
+            )
+            .unwrap_err();
+            assert_eq!(owned.to_string(), borrowed.to_string());
+            let (episode, step) = if k < 1000 { (0, k) } else { (1, k - 1000) };
+            assert!(
+                matches!(owned, MdpError::NonFinite { field: Field::State, episode: e, step: t, component: 0, .. } if e == episode && t == step),
+                "{k}: {owned:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_borrowed_dataset_reads_as_the_owned_one() {
+        let owned = two_episodes();
+        let borrowed = Dataset::borrowed(
+            2,
+            1,
+            2,
+            owned.states(),
+            owned.actions(),
+            owned.features(),
+            owned.offsets().to_vec(),
+            owned.terminal().to_vec(),
+        )
+        .unwrap();
+        assert!(borrowed.is_borrowed() && !owned.is_borrowed());
+        assert!(std::ptr::eq(borrowed.features(), owned.features()));
+        assert_eq!(borrowed, owned);
+        assert_eq!(
+            borrowed.episode(1).features(2),
+            owned.episode(1).features(2)
+        );
+        assert_eq!(borrowed.prefix(1).unwrap(), owned.prefix(1).unwrap());
+        let copied = borrowed.into_owned();
+        assert!(!copied.is_borrowed());
+        assert_eq!(copied, owned);
     }
 
     #[test]

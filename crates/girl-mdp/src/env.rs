@@ -71,7 +71,7 @@ pub fn rollout<E, P, R>(
     n_episodes: usize,
     horizon: usize,
     rng: &mut R,
-) -> Result<Dataset>
+) -> Result<Dataset<'static>>
 where
     E: Environment + ?Sized,
     P: ActionSampler + ?Sized,
@@ -89,7 +89,7 @@ pub fn rollout_with_limit<E, P, R>(
     horizon: usize,
     rng: &mut R,
     limit: SizeLimit,
-) -> Result<Dataset>
+) -> Result<Dataset<'static>>
 where
     E: Environment + ?Sized,
     P: ActionSampler + ?Sized,

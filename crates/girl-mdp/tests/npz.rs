@@ -4,7 +4,7 @@ use std::fs::File;
 
 use girl_mdp::formats::{FormatErrorKind, read_demonstrations_npz};
 
-fn open(name: &str) -> Result<girl_mdp::Dataset, girl_mdp::formats::FormatError> {
+fn open(name: &str) -> Result<girl_mdp::Dataset<'static>, girl_mdp::formats::FormatError> {
     let path = format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
     read_demonstrations_npz(File::open(&path).unwrap(), name)
 }

@@ -19,7 +19,7 @@ fn simulate<P: ActionSampler>(
     horizon: usize,
     seed: u64,
     mut draw_state: impl FnMut(&mut ChaCha8Rng, &mut [f64]),
-) -> Dataset {
+) -> Dataset<'static> {
     let (n, m) = (policy.state_dim(), policy.action_dim());
     let mut rng = stream(seed, 0);
     let mut b = DatasetBuilder::new(n, m, 1);

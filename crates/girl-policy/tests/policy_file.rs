@@ -7,7 +7,7 @@ use girl_policy::spec::{PolicyFileError, PolicySpec};
 use proptest::prelude::*;
 
 /// Two episodes of 1-D states and actions (`actions` as given).
-fn dataset(actions: &[f64]) -> Dataset {
+fn dataset(actions: &[f64]) -> Dataset<'static> {
     let t = actions.len();
     Dataset::new(
         1,
@@ -264,4 +264,45 @@ proptest! {
             let _ = spec.build_for(&dataset(&[0.0, 1.0, 1.0, 0.0]), "fuzz.json", "d", SizeLimit::default());
         }
     }
+}
+
+/// The first step (in episode order) where the policy is not finite is named, past the first
+/// episode and step; at that step a bad score is named before the log-density.
+#[test]
+fn the_first_non_finite_step_is_named_in_any_episode() {
+    // 1-D, θ = −0.5, σ² = 1: a state 0 with action 1e200 overflows the log-density only (the
+    // score s·(a − θs) is 0); a state 1e200 with action 0 overflows both.
+    let spec = PolicySpec::from_json(GAUSSIAN, "p.json").unwrap();
+    let build = |states: Vec<f64>, actions: Vec<f64>| {
+        let data = Dataset::new(
+            1,
+            1,
+            1,
+            states,
+            actions,
+            vec![0.0; 9],
+            vec![0, 3, 6, 9],
+            vec![false; 3],
+        )
+        .unwrap();
+        spec.build_for(&data, "p.json", "d.csv", SizeLimit::default())
+            .unwrap_err()
+            .to_string()
+    };
+    let mut states = vec![0.5; 9];
+    let mut actions = vec![0.1; 9];
+    (states[4], actions[4]) = (0.0, 1e200); // episode 1, step 1: log-density only
+    (states[5], actions[5]) = (1e200, 0.0); // episode 1, step 2: score and log-density
+    let m = build(states.clone(), actions.clone());
+    assert!(
+        m.contains("log-density is -inf at episode 1, step 1"),
+        "{m}"
+    );
+    (states[4], actions[4]) = (0.5, 0.1);
+    let m = build(states, actions);
+    assert!(
+        m.contains("score component 0 is inf at episode 1, step 2"),
+        "{m}"
+    );
+    assert!(m.starts_with("p.json: ") && m.contains("too large"), "{m}");
 }

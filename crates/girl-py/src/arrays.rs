@@ -2,16 +2,16 @@
 //!
 //! In: an argument is a NumPy array of any real dtype (floating, integer, boolean) and any
 //! memory order, or anything `numpy.asarray` turns into one (lists, tuples). A C-contiguous
-//! native-endian float64 array is read in place (its buffer copied straight into the dataset,
-//! with the interpreter detached); every other array is converted once, element by element in C
-//! order, into the dataset's `f64` storage. Complex, object and string arrays are a `TypeError`.
+//! native-endian float64 array is read in place: the dataset borrows its buffer (no copy;
+//! `girl_mdp::Dataset::borrowed`), held read-only while the interpreter is detached; every other
+//! array is converted once, element by element in C order, into an `f64` buffer the dataset owns. Complex, object and string arrays are a `TypeError`.
 //! Shapes are not checked here: [`girl_mdp::formats::dataset_from_arrays`] does that, with the
 //! messages of the `.npz` reader.
 //!
 //! Out: faer matrices and slices become new float64 arrays (row-major).
 
 use faer::Mat;
-use girl_mdp::formats::NpyArray;
+use girl_mdp::formats::{ArrayValues, NpyArray};
 use numpy::{
     PyArray1, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn,
     PyUntypedArrayMethods,
@@ -55,7 +55,15 @@ impl<'py> ArrayArg<'py> {
     }
 }
 
-impl Payload<'_> {
+impl<'a> Payload<'a> {
+    /// The values for a dataset: a borrowed buffer stays borrowed (no copy).
+    pub(crate) fn into_values(self) -> ArrayValues<'a> {
+        match self {
+            Payload::Borrowed(shape, data) => ArrayValues::borrowed(shape, data),
+            Payload::Owned(a) => a.into(),
+        }
+    }
+
     /// The owned array: one copy of a borrowed buffer, none for a converted one.
     pub(crate) fn into_npy(self) -> NpyArray {
         match self {

@@ -69,18 +69,19 @@ impl<'py> DemoArgs<'py> {
     }
 }
 
-impl DemoPayload<'_> {
-    /// The validated dataset, with the checks and messages of the `.npz` reader.
-    pub(crate) fn into_dataset(self) -> PyResult<Dataset> {
+impl<'a> DemoPayload<'a> {
+    /// The validated dataset, with the checks and messages of the `.npz` reader; it borrows
+    /// the in-place buffers.
+    pub(crate) fn into_dataset(self) -> PyResult<Dataset<'a>> {
         self.into_dataset_named(SOURCE)
     }
 
     /// [`DemoPayload::into_dataset`] with the demonstrations called `source` in messages.
-    pub(crate) fn into_dataset_named(self, source: &str) -> PyResult<Dataset> {
+    pub(crate) fn into_dataset_named(self, source: &str) -> PyResult<Dataset<'a>> {
         let arrays = DemonstrationArrays {
-            obs: self.obs.into_npy(),
-            acts: self.acts.into_npy(),
-            phi: self.phi.into_npy(),
+            obs: self.obs.into_values(),
+            acts: self.acts.into_values(),
+            phi: self.phi.into_values(),
             episode_starts: Some(self.episode_starts.into_npy()),
             indices: None,
             terminal: self.terminal.map(Payload::into_npy),
@@ -91,7 +92,7 @@ impl DemoPayload<'_> {
 
 /// Reads a demonstrations file as the `girl` command does: `.npz` by extension, CSV otherwise;
 /// errors carry the path.
-pub(crate) fn load(path: &Path) -> PyResult<Dataset> {
+pub(crate) fn load(path: &Path) -> PyResult<Dataset<'static>> {
     let name = path.display().to_string();
     let file = File::open(path).map_err(|e| os_error(&e, format!("{name}: {e}")))?;
     let is_npz = path

@@ -583,7 +583,12 @@ mod tests {
     use super::*;
     use faer::Mat;
 
-    fn ds(features: Vec<f64>, q: usize, offsets: Vec<usize>, terminal: Vec<bool>) -> Dataset {
+    fn ds(
+        features: Vec<f64>,
+        q: usize,
+        offsets: Vec<usize>,
+        terminal: Vec<bool>,
+    ) -> Dataset<'static> {
         let n = *offsets.last().unwrap();
         Dataset::new(
             1,

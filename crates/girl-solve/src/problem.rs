@@ -323,7 +323,7 @@ fn serialize_bound<S: serde::Serializer>(
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub struct IrlProblem<'a, P: ?Sized> {
-    data: &'a Dataset,
+    data: &'a Dataset<'a>,
     policy: &'a P,
     estimator: Estimator,
     gamma: f64,
@@ -352,7 +352,7 @@ impl<'a, P: DifferentiablePolicy + ?Sized> IrlProblem<'a, P> {
     }
 
     /// The demonstrations.
-    pub fn data(&self) -> &'a Dataset {
+    pub fn data(&self) -> &'a Dataset<'a> {
         self.data
     }
 
@@ -787,7 +787,7 @@ mod tests {
 
     /// Two features over `n` episodes of 3 steps with 1-D states and actions; the policy is a
     /// unit-variance Gaussian `a = θ s`.
-    fn toy(n: usize, zero_states: bool) -> (Dataset, girl_policy::GaussianPolicy) {
+    fn toy(n: usize, zero_states: bool) -> (Dataset<'static>, girl_policy::GaussianPolicy) {
         let steps = 3;
         let total = n * steps;
         let s: Vec<f64> = (0..total)

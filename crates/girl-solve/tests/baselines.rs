@@ -25,7 +25,7 @@ const GOAL: Chain = Chain {
 };
 const RIGHT: usize = 2;
 
-fn expert(chain: &Chain) -> (girl_mdp::Dataset, Transitions) {
+fn expert(chain: &Chain) -> (girl_mdp::Dataset<'static>, Transitions) {
     let pi = vec![RIGHT; chain.n];
     let starts: Vec<usize> = (0..chain.live_states()).collect();
     let (data, finals) = chain.demonstrations(&pi, &starts, 12);

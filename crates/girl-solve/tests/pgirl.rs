@@ -178,7 +178,12 @@ fn duplicated_and_zero_columns_of_d() {
 
 /// A dataset with the given per-step features (`q` per step), fixed-length episodes unless
 /// `terminal` says otherwise.
-fn dataset(q: usize, steps: &[Vec<f64>], offsets: Vec<usize>, terminal: Vec<bool>) -> Dataset {
+fn dataset(
+    q: usize,
+    steps: &[Vec<f64>],
+    offsets: Vec<usize>,
+    terminal: Vec<bool>,
+) -> Dataset<'static> {
     let n = steps.len();
     let feats: Vec<f64> = steps.iter().flatten().copied().collect();
     Dataset::new(

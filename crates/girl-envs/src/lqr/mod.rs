@@ -469,7 +469,7 @@ impl Lqr {
         policy: &GaussianPolicy,
         n_episodes: usize,
         seed: u64,
-    ) -> Result<Dataset> {
+    ) -> Result<Dataset<'static>> {
         check_shape(
             "policy state dimension",
             self.state_dim(),

@@ -10,7 +10,7 @@ pub use npy::{
     read_gradients_npy_with_limit, read_gradients_npz, read_gradients_npz_with_limit,
 };
 pub use npz::{
-    DemonstrationArrays, NpyArray, NpzDemonstrations, dataset_from_arrays, parse_npy,
+    ArrayValues, DemonstrationArrays, NpyArray, NpzDemonstrations, dataset_from_arrays, parse_npy,
     read_demonstrations_npz, read_demonstrations_npz_with_limit, read_npz_demonstrations,
     read_npz_demonstrations_with_limit,
 };
@@ -353,7 +353,10 @@ fn layout(source: &str, line: u64, header: &csv::StringRecord) -> Result<Layout,
 ///
 /// The values read are held within the default [`SizeLimit`]
 /// ([`read_demonstrations_csv_with_limit`] takes another).
-pub fn read_demonstrations_csv<R: Read>(reader: R, source: &str) -> Result<Dataset, FormatError> {
+pub fn read_demonstrations_csv<R: Read>(
+    reader: R,
+    source: &str,
+) -> Result<Dataset<'static>, FormatError> {
     read_demonstrations_csv_with_limit(reader, source, SizeLimit::default())
 }
 
@@ -365,7 +368,7 @@ pub fn read_demonstrations_csv_with_limit<R: Read>(
     reader: R,
     source: &str,
     limit: SizeLimit,
-) -> Result<Dataset, FormatError> {
+) -> Result<Dataset<'static>, FormatError> {
     let tracker = Rc::new(RefCell::new(LineTracker::default()));
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
@@ -408,7 +411,7 @@ pub fn read_demonstrations_csv_with_limit<R: Read>(
             _ => FormatError::new(loc(line), FormatErrorKind::Syntax, e.to_string()),
         }
     };
-    let parsed = (|| -> Result<Dataset, FormatError> {
+    let parsed = (|| -> Result<Dataset<'static>, FormatError> {
         let header = rdr.headers().map_err(map_csv)?.clone();
         let header_line = header.position().map_or(1, |p| physical(p.byte()));
         if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
@@ -626,7 +629,7 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    fn read(s: &str) -> Result<Dataset, FormatError> {
+    fn read(s: &str) -> Result<Dataset<'static>, FormatError> {
         read_demonstrations_csv(s.as_bytes(), "demos.csv")
     }
 

@@ -1,5 +1,6 @@
 //! Demonstrations from a NumPy `.npz` archive (`docs/formats.md`).
 
+use std::borrow::Cow;
 use std::io::{Read, Seek};
 
 use crate::{Dataset, MdpError, SizeLimit};
@@ -13,6 +14,35 @@ pub struct NpyArray {
     pub shape: Vec<usize>,
     /// Values in C (row-major) order.
     pub data: Vec<f64>,
+}
+
+/// An array's shape and its values in C (row-major) order, owned or borrowed (e.g. a NumPy
+/// buffer read in place by the Python bindings).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArrayValues<'a> {
+    /// Shape (empty for a scalar).
+    pub shape: Vec<usize>,
+    /// Values in C order.
+    pub data: Cow<'a, [f64]>,
+}
+
+impl<'a> ArrayValues<'a> {
+    /// The array of `shape` over the caller's `data` (no copy).
+    pub fn borrowed(shape: Vec<usize>, data: &'a [f64]) -> Self {
+        Self {
+            shape,
+            data: Cow::Borrowed(data),
+        }
+    }
+}
+
+impl From<NpyArray> for ArrayValues<'static> {
+    fn from(a: NpyArray) -> Self {
+        Self {
+            shape: a.shape,
+            data: Cow::Owned(a.data),
+        }
+    }
 }
 
 fn npy_err(
@@ -255,7 +285,7 @@ fn fortran_to_c(data: &[f64], shape: &[usize]) -> Vec<f64> {
 pub fn read_demonstrations_npz<R: Read + Seek>(
     reader: R,
     source: &str,
-) -> Result<Dataset, FormatError> {
+) -> Result<Dataset<'static>, FormatError> {
     read_npz_demonstrations(reader, source).map(|d| d.dataset)
 }
 
@@ -264,7 +294,7 @@ pub fn read_demonstrations_npz<R: Read + Seek>(
 #[derive(Debug, Clone, PartialEq)]
 pub struct NpzDemonstrations {
     /// The episodes.
-    pub dataset: Dataset,
+    pub dataset: Dataset<'static>,
     /// The optional scalar `gamma` (shape `()` or `(1,)`), checked to be in `(0, 1]`.
     pub gamma: Option<f64>,
 }
@@ -284,7 +314,7 @@ pub fn read_demonstrations_npz_with_limit<R: Read + Seek>(
     reader: R,
     source: &str,
     limit: SizeLimit,
-) -> Result<Dataset, FormatError> {
+) -> Result<Dataset<'static>, FormatError> {
     read_npz_demonstrations_with_limit(reader, source, limit).map(|d| d.dataset)
 }
 
@@ -450,9 +480,9 @@ pub fn read_npz_demonstrations_with_limit<R: Read + Seek>(
         .transpose()?;
 
     let arrays = DemonstrationArrays {
-        obs,
-        acts,
-        phi,
+        obs: obs.into(),
+        acts: acts.into(),
+        phi: phi.into(),
         episode_starts: starts,
         indices,
         terminal,
@@ -468,15 +498,16 @@ pub fn read_npz_demonstrations_with_limit<R: Read + Seek>(
 /// (dimension 1) or 2-D; the episodes are given by either `episode_starts` (the `N` offsets of
 /// each episode's first row, starting at 0) or `indices` (the `N − 1` split points, as
 /// `numpy.split` uses them); `terminal` (`N` values 0/1) is optional, all episodes truncated
-/// when absent.
+/// when absent. The three value arrays may be borrowed for `'a` (the dataset then borrows them
+/// too, [`Dataset::borrowed`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct DemonstrationArrays {
+pub struct DemonstrationArrays<'a> {
     /// States, one row per step.
-    pub obs: NpyArray,
+    pub obs: ArrayValues<'a>,
     /// Actions, one row per step.
-    pub acts: NpyArray,
+    pub acts: ArrayValues<'a>,
     /// Reward features, one row per step.
-    pub phi: NpyArray,
+    pub phi: ArrayValues<'a>,
     /// Row of each episode's first step (`N` entries, the first 0).
     pub episode_starts: Option<NpyArray>,
     /// Split points between episodes (`N − 1` entries).
@@ -489,10 +520,10 @@ pub struct DemonstrationArrays {
 /// messages of the `.npz` reader (`source` names the input; each message names the array):
 /// shapes, row counts, episode boundaries, terminal flags, then every [`Dataset`] invariant
 /// (finite values).
-pub fn dataset_from_arrays(
-    arrays: DemonstrationArrays,
+pub fn dataset_from_arrays<'a>(
+    arrays: DemonstrationArrays<'a>,
     source: &str,
-) -> Result<Dataset, FormatError> {
+) -> Result<Dataset<'a>, FormatError> {
     let whole = |kind, msg: String| FormatError {
         location: Location {
             source: source.to_string(),
@@ -517,7 +548,7 @@ pub fn dataset_from_arrays(
         terminal,
     } = arrays;
 
-    let matrix = |a: &NpyArray, name: &str| -> Result<(usize, usize), FormatError> {
+    let matrix = |a: &ArrayValues<'a>, name: &str| -> Result<(usize, usize), FormatError> {
         match a.shape.as_slice() {
             [t] => Ok((*t, 1)),
             [t, c] => Ok((*t, *c)),
@@ -623,7 +654,7 @@ pub fn dataset_from_arrays(
                 .collect::<Result<Vec<_>, _>>()?
         }
     };
-    Dataset::new(n, m, q, obs.data, acts.data, phi.data, offsets, terminal).map_err(|e| {
+    Dataset::from_cow(n, m, q, obs.data, acts.data, phi.data, offsets, terminal).map_err(|e| {
         let kind = match e {
             MdpError::NonFinite { .. } => FormatErrorKind::NonFinite,
             _ => FormatErrorKind::Dataset,

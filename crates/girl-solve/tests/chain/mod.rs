@@ -151,7 +151,7 @@ impl Chain {
         pi: &[usize],
         starts: &[usize],
         max_len: usize,
-    ) -> (Dataset, Vec<f64>) {
+    ) -> (Dataset<'static>, Vec<f64>) {
         let mut b = DatasetBuilder::new(1, 1, self.n);
         let mut finals = vec![];
         for &s0 in starts {
