@@ -655,32 +655,73 @@ fn check_numerics(
     data: &Dataset,
     source_name: &str,
 ) -> Result<(), PolicyFileError> {
-    let d = policy.n_params();
-    let mut score = vec![0.0; d];
-    let err = |message: String| PolicyFileError::Numerics {
-        source_name: source_name.to_string(),
-        message,
-    };
+    // One dispatch for the whole pass, not two per step.
+    match policy {
+        LoadedPolicy::Gaussian(p) => check_steps(p, data, source_name),
+        LoadedPolicy::Gibbs(p) => check_steps(p, data, source_name),
+    }
+}
+
+/// [`check_numerics`] for one policy type. Each episode is first evaluated with a branch-free
+/// flag (the cheap pass: what it costs is the policy's evaluation); only an episode whose flag
+/// is set is evaluated again step by step, to name the first bad step as before: its score if
+/// that is not finite, else its log-density.
+fn check_steps<P: DifferentiablePolicy>(
+    policy: &P,
+    data: &Dataset,
+    source_name: &str,
+) -> Result<(), PolicyFileError> {
+    let mut score = vec![0.0; policy.n_params()];
+    let (n, m) = (data.state_dim(), data.action_dim());
     for (episode, e) in data.episodes().enumerate() {
-        for step in 0..e.len() {
-            let (s, a) = (e.state(step), e.action(step));
+        let mut bad = false;
+        for (s, a) in e.states().chunks_exact(n).zip(e.actions().chunks_exact(m)) {
             let log_density = policy.log_density(s, a);
             policy.score(s, a, &mut score);
-            let bad_score = score.iter().position(|v| !v.is_finite());
-            if !log_density.is_finite() || bad_score.is_some() {
-                let what = match bad_score {
-                    Some(p) => format!("score component {p} is {}", score[p]),
-                    None => format!("log-density is {log_density}"),
-                };
-                return Err(err(format!(
-                    "the policy's {what} at episode {episode}, step {step} of the \
-                     demonstrations: theta or the covariance is too large (or too small) for \
-                     f64 arithmetic on these data"
-                )));
-            }
+            bad |= !log_density.is_finite() | score.iter().fold(false, |b, v| b | !v.is_finite());
+        }
+        if bad {
+            return Err(first_bad_step(policy, &e, episode, &mut score, source_name));
         }
     }
     Ok(())
+}
+
+/// The error naming the first step of episode `e` where `policy`'s score or log-density is not
+/// finite (the episode has one).
+#[cold]
+fn first_bad_step<P: DifferentiablePolicy>(
+    policy: &P,
+    e: &girl_mdp::Episode<'_>,
+    episode: usize,
+    score: &mut [f64],
+    source_name: &str,
+) -> PolicyFileError {
+    for step in 0..e.len() {
+        let (s, a) = (e.state(step), e.action(step));
+        let log_density = policy.log_density(s, a);
+        policy.score(s, a, score);
+        let bad_score = score.iter().position(|v| !v.is_finite());
+        if !log_density.is_finite() || bad_score.is_some() {
+            let what = match bad_score {
+                Some(p) => format!("score component {p} is {}", score[p]),
+                None => format!("log-density is {log_density}"),
+            };
+            return PolicyFileError::Numerics {
+                source_name: source_name.to_string(),
+                message: format!(
+                    "the policy's {what} at episode {episode}, step {step} of the \
+                     demonstrations: theta or the covariance is too large (or too small) for \
+                     f64 arithmetic on these data"
+                ),
+            };
+        }
+    }
+    // Not reached: the evaluation is deterministic, so the flagged episode has a bad step.
+    PolicyFileError::Numerics {
+        source_name: source_name.to_string(),
+        message: format!("the policy is not finite on episode {episode} of the demonstrations"),
+    }
 }
 
 /// A policy built from a file: continuous (Gaussian) or discrete (Gibbs). It is itself a
@@ -788,7 +829,7 @@ mod tests {
     use super::*;
 
     /// Two short episodes with `n`-D states and `m`-D actions.
-    fn dataset(n: usize, m: usize) -> Dataset {
+    fn dataset(n: usize, m: usize) -> Dataset<'static> {
         let steps = 4;
         Dataset::new(
             n,
