@@ -348,6 +348,21 @@ impl DifferentiablePolicy for GaussianPolicy {
     }
 
     fn log_density(&self, state: &[f64], action: &[f64]) -> f64 {
+        // Diagonal gain and Σ (the paper's LQR expert): Σ_j w_j (a_j − θ_j s_j)² in the
+        // general path's order of operations (the same bits), without its two zeroed
+        // MAX_ACTION_DIM buffers (which cost more than the arithmetic at small m).
+        if let (MeanModel::Diagonal { dim }, Some(p)) = (&self.mean, &self.diag_precision) {
+            let quad: f64 = state[..*dim]
+                .iter()
+                .zip(action)
+                .zip(self.theta.iter().zip(p))
+                .map(|((&s, &a), (&k, &w))| {
+                    let d = a - k * s;
+                    (w * d) * d
+                })
+                .sum();
+            return self.log_normalizer - 0.5 * quad;
+        }
         let m = self.mean.action_dim();
         let mut r = [0.0f64; MAX_ACTION_DIM];
         let mut diff = [0.0f64; MAX_ACTION_DIM];
@@ -626,6 +641,40 @@ mod tests {
         fn assert_send_sync<T: Send + Sync>() {}
         assert_send_sync::<GaussianPolicy>();
         assert_send_sync::<MeanModel>();
+    }
+
+    /// The diagonal fast path gives the general path's bits: a linear mean with a diagonal
+    /// gain matrix is the same policy through the general path; both match the closed form.
+    #[test]
+    fn diagonal_log_density_is_the_general_paths() {
+        let (theta, var) = ([-0.5, 0.25, -1.5], [2.0, 0.5, 3.0]);
+        let cov = (0..9)
+            .map(|k| if k % 4 == 0 { var[k / 4] } else { 0.0 })
+            .collect::<Vec<_>>();
+        let diag = GaussianPolicy::new(MeanModel::Diagonal { dim: 3 }, theta.to_vec(), cov.clone())
+            .unwrap();
+        let gain = (0..9)
+            .map(|k| if k % 4 == 0 { theta[k / 4] } else { 0.0 })
+            .collect::<Vec<_>>();
+        let linear = GaussianPolicy::new(
+            MeanModel::Linear {
+                state_dim: 3,
+                action_dim: 3,
+            },
+            gain,
+            cov,
+        )
+        .unwrap();
+        let (s, a) = ([0.3, -1.2, 2.0], [0.1, 0.7, -2.5]);
+        let (fast, general) = (diag.log_density(&s, &a), linear.log_density(&s, &a));
+        assert_eq!(fast.to_bits(), general.to_bits());
+        let closed: f64 = (0..3)
+            .map(|j| {
+                let z = a[j] - theta[j] * s[j];
+                -0.5 * z * z / var[j] - 0.5 * (2.0 * std::f64::consts::PI * var[j]).ln()
+            })
+            .sum();
+        assert!((fast - closed).abs() < 1e-13, "{fast} vs {closed}");
     }
 
     #[test]
