@@ -299,21 +299,50 @@ pub fn preprocess_dataset(
     let constant_test =
         lengths.iter().all(|&l| l == lengths[0]) && dataset.terminal().iter().all(|&t| !t);
 
-    // Per-feature max |φ|, spread around the first step and sum of squares, in one pass.
+    // Per-feature max |φ|, spread around the first step and sum of squares, in one pass over
+    // blocks of STAT_ROWS rows: each block is one flat run of `STAT_ROWS·q` values with as
+    // many accumulators (the compiler vectorizes it; row by row, `q` values at a time, it
+    // does not), folded per feature at the end. The maxima are exact whatever the order; the
+    // sums of squares (only a scale for the Gram test below) are summed in STAT_ROWS
+    // interleaved parts.
     let first = &feats[..q];
+    let width = q * STAT_ROWS;
+    let first_tiled: Vec<f64> = first.iter().cycle().take(width).copied().collect();
+    let mut acc_max = vec![0.0f64; width];
+    let mut acc_spread = vec![0.0f64; width];
+    let mut acc_sumsq = vec![0.0f64; width];
+    let mut blocks = feats.chunks_exact(width);
+    let mut add_block = |block: &[f64]| {
+        let lanes = acc_max
+            .iter_mut()
+            .zip(acc_spread.iter_mut())
+            .zip(acc_sumsq.iter_mut())
+            .zip(block.iter().zip(&first_tiled));
+        for (((m, sp), ss), (&v, &f0)) in lanes {
+            // `if x > m` keeps `m` for a NaN `x`, as `m.max(x)` would.
+            let (a, dv) = (v.abs(), (v - f0).abs());
+            if a > *m {
+                *m = a;
+            }
+            if dv > *sp {
+                *sp = dv;
+            }
+            *ss += v * v;
+        }
+    };
+    for block in &mut blocks {
+        add_block(block);
+    }
+    add_block(blocks.remainder());
     let mut max_abs = vec![0.0f64; q];
     let mut spread = vec![0.0f64; q];
     let mut sumsq = vec![0.0f64; q];
-    for row in feats.chunks_exact(q) {
-        for (((m, sp), ss), (v, f0)) in max_abs
-            .iter_mut()
-            .zip(spread.iter_mut())
-            .zip(sumsq.iter_mut())
-            .zip(row.iter().zip(first))
-        {
-            *m = m.max(v.abs());
-            *sp = sp.max((v - f0).abs());
-            *ss += v * v;
+    for k in 0..STAT_ROWS {
+        for r in 0..q {
+            let j = k * q + r;
+            max_abs[r] = max_abs[r].max(acc_max[j]);
+            spread[r] = spread[r].max(acc_spread[j]);
+            sumsq[r] += acc_sumsq[j];
         }
     }
 
@@ -425,6 +454,9 @@ pub fn preprocess_dataset(
     }
     FeatureSelection::from_drops(q, dropped)
 }
+
+/// Rows per block of the per-feature statistics' pass in [`preprocess_dataset`].
+const STAT_ROWS: usize = 8;
 
 /// Smallest eigenvalue of the unit-diagonal Gram matrix above which the QR is skipped. Its
 /// square root (1e-3) is far above `dependence_tol` (1e-10), and the Gram's rounding error
