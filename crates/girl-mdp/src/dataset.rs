@@ -142,9 +142,13 @@ impl Dataset<'static> {
         offsets: Vec<usize>,
         terminal: Vec<bool>,
     ) -> Result<Self> {
-        Dataset::validated(
-            [state_dim, action_dim, feature_dim],
-            [states.into(), actions.into(), features.into()],
+        Dataset::from_cow(
+            state_dim,
+            action_dim,
+            feature_dim,
+            states.into(),
+            actions.into(),
+            features.into(),
             offsets,
             terminal,
         )
@@ -177,9 +181,13 @@ impl<'a> Dataset<'a> {
         offsets: Vec<usize>,
         terminal: Vec<bool>,
     ) -> Result<Self> {
-        Dataset::validated(
-            [state_dim, action_dim, feature_dim],
-            [states.into(), actions.into(), features.into()],
+        Dataset::from_cow(
+            state_dim,
+            action_dim,
+            feature_dim,
+            states.into(),
+            actions.into(),
+            features.into(),
             offsets,
             terminal,
         )
@@ -214,20 +222,6 @@ impl<'a> Dataset<'a> {
         states: Cow<'a, [f64]>,
         actions: Cow<'a, [f64]>,
         features: Cow<'a, [f64]>,
-        offsets: Vec<usize>,
-        terminal: Vec<bool>,
-    ) -> Result<Self> {
-        Dataset::validated(
-            [state_dim, action_dim, feature_dim],
-            [states, actions, features],
-            offsets,
-            terminal,
-        )
-    }
-
-    fn validated(
-        [state_dim, action_dim, feature_dim]: [usize; 3],
-        [states, actions, features]: [Cow<'a, [f64]>; 3],
         offsets: Vec<usize>,
         terminal: Vec<bool>,
     ) -> Result<Self> {
