@@ -443,28 +443,8 @@ fn standard_errors_match_the_textbook_contributions() {
         if estimator == Estimator::Enac {
             continue;
         }
-        let c = textbook_contributions(estimator, &data, &policy, gamma);
-        let (n, d, q) = (c.len(), policy.n_params(), data.feature_dim());
-        let nf = n as f64;
-        let mean = |p: usize, r: usize| c.iter().map(|ci| ci[p][r]).sum::<f64>() / nf;
+        check_estimate_against_textbook(estimator, &data, &policy, gamma);
         let est = estimate(estimator, &data, &policy, gamma).unwrap();
-        let stderr = est.stderr.as_ref().expect("N ≥ 2");
-        let cov = est.covariance.as_ref().expect("N ≥ 2");
-        assert_eq!(cov.len(), q);
-        for r in 0..q {
-            let expected_cov = Mat::from_fn(d, d, |a, b| {
-                let (ma, mb) = (mean(a, r), mean(b, r));
-                c.iter()
-                    .map(|ci| (ci[a][r] - ma) * (ci[b][r] - mb))
-                    .sum::<f64>()
-                    / (nf - 1.0)
-            });
-            assert_close(&cov[r], &expected_cov, 1e-11, 1e-12, "covariance");
-            for p in 0..d {
-                let se = (expected_cov[(p, p)] / nf).sqrt();
-                assert!((stderr[(p, r)] - se).abs() <= 1e-11 * se.max(1e-12));
-            }
-        }
         assert!(est.warnings.is_empty(), "{:?}", est.warnings);
     }
 }
