@@ -16,8 +16,8 @@ use girl_solve::record::ClusterRecord;
 use girl_solve::{ClusteringResult, IntentionAgent, IntentionClustering, SolveError};
 
 use crate::common::{
-    CliError, CliResult, load_demos, load_policy, parse_estimator, print_json, print_out,
-    resolve_gamma, size_limit, warn,
+    CliError, CliResult, blame_policy, load_demos, load_policy, parse_estimator, print_json,
+    print_out, resolve_gamma, size_limit, warn,
 };
 use crate::fit::parse_covariance;
 
@@ -117,10 +117,14 @@ fn agent_from_demos(
         gamma,
         covariance,
     ))
-    .map_err(|e| match e {
-        // The estimation's errors read as `girl jacobian`'s, the agent's as the solver's.
-        SolveError::Gradient(source) => CliError::Gradient { demos, source },
-        source => CliError::Solve { demos, source },
+    .map_err(|e| {
+        let non_finite = e.is_non_finite();
+        let error = match e {
+            // The estimation's errors read as `girl jacobian`'s, the agent's as the solver's.
+            SolveError::Gradient(source) => CliError::Gradient { demos, source },
+            source => CliError::Solve { demos, source },
+        };
+        blame_policy(error, non_finite, &built, &loaded.data, policy_path)
     })
 }
 

@@ -531,15 +531,33 @@ pub(crate) fn load_policy_spec(path: &Path) -> CliResult<PolicySpec> {
 }
 
 /// The policy file at `path` built for `data` (read from `demos`), fitting θ when the file has
-/// none, within the run's memory limit; errors of the demonstrations name `demos`.
+/// none, within the run's memory limit; errors of the demonstrations name `demos`. Built for
+/// the estimators (`PolicySpec::build_for_estimation`): their pass checks the scores, and
+/// [`blame_policy`] turns what it finds into the policy file's error.
 pub(crate) fn load_policy(path: &Path, data: &Dataset, demos: &Path) -> CliResult<BuiltPolicy> {
     let spec = load_policy_spec(path)?;
-    Ok(spec.build_for(
+    Ok(spec.build_for_estimation(
         data,
         &path.display().to_string(),
         &demos.display().to_string(),
         size_limit(),
     )?)
+}
+
+/// `error`, unless the estimation met a value that is not finite (`non_finite`) and the policy
+/// built by [`load_policy`] from the file at `path` is not finite on some step of `data`: then
+/// that, the policy file's error naming the step (the error `PolicySpec::build_for` gives).
+pub(crate) fn blame_policy(
+    error: CliError,
+    non_finite: bool,
+    built: &BuiltPolicy,
+    data: &Dataset,
+    path: &Path,
+) -> CliError {
+    if non_finite && let Some(e) = built.numerics_error(data, &path.display().to_string()) {
+        return e.into();
+    }
+    error
 }
 
 pub(crate) fn parse_estimator(text: &str) -> CliResult<Estimator> {

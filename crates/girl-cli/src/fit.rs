@@ -17,8 +17,8 @@ use girl_solve::{
 };
 
 use crate::common::{
-    CliError, CliResult, describe_gamma_source, format_seconds, load_demos, load_policy,
-    parse_estimator, print_json, print_out, resolve_gamma, warn,
+    CliError, CliResult, blame_policy, describe_gamma_source, format_seconds, load_demos,
+    load_policy, parse_estimator, print_json, print_out, resolve_gamma, warn,
 };
 
 #[derive(Args, Debug)]
@@ -211,9 +211,11 @@ pub(crate) fn fit_command(a: &FitArgs) -> CliResult<()> {
     let mut solution = with_policy!(&built.policy, p => IrlProblem::new(data, p, estimator, gamma)
         .confidence_delta(a.delta)
         .solve(solver))
-    .map_err(|source| CliError::Solve {
-        demos: demos_path.display().to_string(),
-        source,
+    .map_err(|source| {
+        let non_finite = source.is_non_finite();
+        let demos = demos_path.display().to_string();
+        let error = CliError::Solve { demos, source };
+        blame_policy(error, non_finite, &built, data, policy_path)
     })?;
     spinner.finish_and_clear();
     solution.timing.load = Some(load);

@@ -8,8 +8,8 @@ use clap::Args;
 use girl_solve::record::JacobianRecord;
 
 use crate::common::{
-    CliError, CliResult, describe_gamma_source, format_row, load_demos, load_policy, matrix_rows,
-    parse_estimator, print_json, print_out, resolve_gamma,
+    CliError, CliResult, blame_policy, describe_gamma_source, format_row, load_demos, load_policy,
+    matrix_rows, parse_estimator, print_json, print_out, resolve_gamma,
 };
 
 #[derive(Args, Debug)]
@@ -42,9 +42,11 @@ pub(crate) fn jacobian_command(a: &JacobianArgs) -> CliResult<()> {
     let data = &demos.data;
     let built = load_policy(&a.policy, data, &a.demos)?;
     let est = with_policy!(&built.policy, p => girl_gradient::estimate(estimator, data, p, gamma))
-        .map_err(|source| CliError::Gradient {
-            demos: a.demos.display().to_string(),
-            source,
+        .map_err(|source| {
+            let non_finite = source.is_non_finite();
+            let demos = a.demos.display().to_string();
+            let error = CliError::Gradient { demos, source };
+            blame_policy(error, non_finite, &built, data, &a.policy)
         })?;
     for w in &est.warnings {
         crate::common::warn(w);

@@ -518,11 +518,40 @@ fn policy_files_with_a_bom_wrong_types_or_huge_numbers_are_diagnosed() {
         let path = write(&dir, name, policy);
         let o = jacobian(&path);
         assert_fails(&o, &[name, "too large"]);
+        if name == "theta.json" {
+            assert_fails(&o, &["at episode 0, step 0 of the demonstrations"]);
+        }
         assert!(
             stderr(&o).starts_with(&format!("error: {path}: ")),
             "{}",
             stderr(&o)
         );
+        // `fit` and `cluster --agent` blame the policy file in the same words (the estimator's
+        // pass finds the overflow; the policy's step check then names the step).
+        let agent = format!("{demos}:{path}");
+        let others = [
+            girl(&[
+                "fit",
+                "--demos",
+                &demos,
+                "--policy",
+                &path,
+                "--estimator",
+                "gb",
+            ]),
+            girl(&[
+                "cluster",
+                "--clusters",
+                "1",
+                "--agent",
+                &agent,
+                "--agent",
+                &agent,
+            ]),
+        ];
+        for other in others {
+            assert_eq!(stderr(&other), stderr(&o), "{name}");
+        }
     }
 }
 

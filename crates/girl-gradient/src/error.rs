@@ -126,3 +126,16 @@ pub enum GradientError {
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),
 }
+
+impl GradientError {
+    /// Whether the estimator's pass met a value that is not finite: a score or a reward
+    /// ([`NonFinite`](Self::NonFinite)) or sums that overflowed ([`Overflow`](Self::Overflow)).
+    /// A policy built without its own check (`girl_policy::PolicySpec::build_for_estimation`)
+    /// is then evaluated step by step to blame the policy file if it is the cause.
+    pub fn is_non_finite(&self) -> bool {
+        matches!(
+            self,
+            GradientError::NonFinite { .. } | GradientError::Overflow
+        )
+    }
+}

@@ -437,6 +437,26 @@ impl PolicySpec {
         Ok(built)
     }
 
+    /// [`build_for`](Self::build_for) without its evaluation of the policy on every step, for a
+    /// caller whose own pass over the steps evaluates every score: the gradient estimators,
+    /// which report a non-finite score or an overflow of their sums
+    /// (`girl_gradient::GradientError::is_non_finite`). On such an error,
+    /// [`BuiltPolicy::numerics_error`] names the step as `build_for` would have. That pass was
+    /// a fifth of `girl fit`'s time on the paper's 5-D LQR (docs/performance.md).
+    ///
+    /// The estimators do not use the log-density, so where `build_for` would fail on a
+    /// log-density that overflows while every score and the estimate are finite, the estimate
+    /// this enables is still the exact one of θ (docs/method.md §8).
+    pub fn build_for_estimation(
+        &self,
+        data: &Dataset,
+        source_name: &str,
+        demos_name: &str,
+        limit: girl_mdp::SizeLimit,
+    ) -> Result<BuiltPolicy, PolicyFileError> {
+        self.build_unchecked(data, source_name, demos_name, limit)
+    }
+
     fn build_unchecked(
         &self,
         data: &Dataset,
@@ -822,6 +842,16 @@ pub struct BuiltPolicy {
     pub policy: LoadedPolicy,
     /// Present when θ was fitted.
     pub fit: Option<FitInfo>,
+}
+
+impl BuiltPolicy {
+    /// The error [`PolicySpec::build_for`] reports after its evaluation of the policy on every
+    /// step of `data` (the first step whose score or log-density is not finite), or `None` when
+    /// every step is finite. For the callers of [`PolicySpec::build_for_estimation`], once their
+    /// own pass found a non-finite value.
+    pub fn numerics_error(&self, data: &Dataset, source_name: &str) -> Option<PolicyFileError> {
+        check_numerics(&self.policy, data, source_name).err()
+    }
 }
 
 #[cfg(test)]

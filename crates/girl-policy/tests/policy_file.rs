@@ -306,3 +306,45 @@ fn the_first_non_finite_step_is_named_in_any_episode() {
     );
     assert!(m.starts_with("p.json: ") && m.contains("too large"), "{m}");
 }
+
+#[test]
+fn build_for_estimation_defers_the_step_check_to_numerics_error() {
+    let gaussian = dataset(&[0.1, -0.2, 0.3, 0.05]);
+    let gibbs = dataset(&[0.0, 1.0, 1.0, 0.0]);
+    let mut found_later = 0;
+    for text in [
+        GAUSSIAN,
+        r#"{"kind":"gaussian","basis":{"kind":"diagonal"},"covariance":[[1]]}"#,
+        r#"{"kind":"gaussian","basis":{"kind":"diagonal"},"theta":[-1e300],"covariance":[[1]]}"#,
+        r#"{"kind":"gaussian","basis":{"kind":"diagonal"},"theta":[-0.5],"covariance":[[1e-320]]}"#,
+        r#"{"kind":"gibbs","basis":{"kind":"linear"},"n_actions":2,"temperature":1e-310,"theta":[1e10]}"#,
+        r#"{"kind":"gibbs","basis":{"kind":"linear"},"n_actions":2,"temperature":1,"theta":[1e306]}"#,
+    ] {
+        let spec = PolicySpec::from_json(text, "p.json").unwrap();
+        let data = if text.contains("gibbs") {
+            &gibbs
+        } else {
+            &gaussian
+        };
+        let checked = spec.build_for(data, "p.json", "d.csv", SizeLimit::default());
+        let deferred = spec.build_for_estimation(data, "p.json", "d.csv", SizeLimit::default());
+        match (checked, deferred) {
+            (Ok(checked), Ok(deferred)) => {
+                assert_eq!(checked, deferred, "{text}");
+                assert_eq!(deferred.numerics_error(data, "p.json"), None, "{text}");
+            }
+            // Found by the step check: numerics_error finds the same.
+            (Err(e @ PolicyFileError::Numerics { .. }), Ok(deferred)) => {
+                assert_eq!(deferred.numerics_error(data, "p.json"), Some(e), "{text}");
+                found_later += 1;
+            }
+            // Found before it (a scale whose inverse is not normal): the same error.
+            (Err(e), Err(d)) => assert_eq!(e, d, "{text}"),
+            (Ok(_), Err(d)) => panic!("{text}: only the deferred build failed: {d}"),
+            (Err(e), Ok(_)) => panic!("{text}: the deferred build missed {e}"),
+        }
+    }
+    // θ = -1e300: an overflowing log-density (the Gibbs θ = 1e306 is finite: its log-softmax is
+    // shifted by the largest logit).
+    assert_eq!(found_later, 1);
+}

@@ -2,7 +2,8 @@
 theta given): the call's wall time against the library's own stages inside it
 (timing_s.gradient + timing_s.solve, what `IrlProblem::solve` does), and the stages before it
 (load: the arrays into a Dataset, borrowed when C-contiguous float64; policy_fit: the policy built
-and checked on the data), which a Rust user pays too (criterion `user_path_gb_1000ep/pgirl/5`).
+from its dict, `PolicySpec::build_for_estimation`), which a Rust user pays too (criterion
+`user_path_gb_1000ep/pgirl/5`).
 Run after `pip install ./crates/girl-py`: python crates/girl-py/benches/fit_lqr5.py"""
 
 import time

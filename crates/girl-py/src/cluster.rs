@@ -85,7 +85,7 @@ fn agent_from_demos(
 ) -> PyResult<IntentionAgent> {
     let data = payload.into_dataset_named(name)?;
     let built = parse_policy(policy_json)?
-        .build_for(
+        .build_for_estimation(
             &data,
             crate::POLICY_SOURCE,
             name,
@@ -102,9 +102,13 @@ fn agent_from_demos(
     };
     // The estimation's errors without the solver's "gradient estimation failed: " prefix, as
     // `girl cluster` prints them.
-    r.map_err(|e| match e {
-        SolveError::Gradient(e) => value_error(format!("{name}: {e}")),
-        e => value_error(format!("{name}: {e}")),
+    r.map_err(|e| {
+        let non_finite = e.is_non_finite();
+        let error = match e {
+            SolveError::Gradient(e) => value_error(format!("{name}: {e}")),
+            e => value_error(format!("{name}: {e}")),
+        };
+        crate::blame_policy(error, non_finite, &built, &data)
     })
 }
 

@@ -39,6 +39,16 @@ use crate::errors::{detached, value_error};
 /// the `girl` command names the policy file).
 const POLICY_SOURCE: &str = "policy";
 
+/// `error`, unless the estimation met a value that is not finite (`non_finite`) and `built`
+/// (built by `PolicySpec::build_for_estimation`) is not finite on some step of `data`: then
+/// the policy's error naming that step, as `girl fit` reports it.
+fn blame_policy(error: PyErr, non_finite: bool, built: &BuiltPolicy, data: &Dataset) -> PyErr {
+    match non_finite.then(|| built.numerics_error(data, POLICY_SOURCE)) {
+        Some(Some(e)) => value_error(e),
+        _ => error,
+    }
+}
+
 /// Parses a policy given as JSON text (the policy-file schema of docs/formats.md).
 fn parse_policy(policy_json: &str) -> PyResult<PolicySpec> {
     PolicySpec::from_json(policy_json, POLICY_SOURCE).map_err(value_error)
@@ -163,7 +173,7 @@ fn jacobian<'py>(
     let (data, built, est) = detached(py, move || {
         let data = payload.into_dataset()?;
         let built = spec
-            .build_for(
+            .build_for_estimation(
                 &data,
                 POLICY_SOURCE,
                 demos::SOURCE,
@@ -172,7 +182,10 @@ fn jacobian<'py>(
             .map_err(value_error)?;
         let est =
             with_policy!(&built.policy, p => girl_gradient::estimate(estimator, &data, p, gamma))
-                .map_err(|e| value_error(format!("{}: {e}", demos::SOURCE)))?;
+                .map_err(|e| {
+                let error = value_error(format!("{}: {e}", demos::SOURCE));
+                blame_policy(error, e.is_non_finite(), &built, &data)
+            })?;
         Ok((data, built, est))
     })?;
     gradient_estimate(py, &data, &built, &est, gamma)
@@ -284,7 +297,7 @@ fn fit<'py>(
         )?;
         let t_policy = Instant::now();
         let built = spec
-            .build_for(
+            .build_for_estimation(
                 &data,
                 POLICY_SOURCE,
                 demos::SOURCE,
@@ -296,7 +309,10 @@ fn fit<'py>(
             with_policy!(&built.policy, p => IrlProblem::new(&data, p, estimator, gamma)
             .confidence_delta(delta)
             .solve(solver))
-            .map_err(|e| value_error(format!("{}: {e}", demos::SOURCE)))?;
+            .map_err(|e| {
+                let error = value_error(format!("{}: {e}", demos::SOURCE));
+                blame_policy(error, e.is_non_finite(), &built, &data)
+            })?;
         solution.timing.load = Some(load);
         solution.timing.policy_fit = Some(policy_fit);
         Ok((solution, built))

@@ -88,6 +88,9 @@ BAD_POLICIES = {
     "not_positive_definite": (dict(POLICY_1D, covariance=[[-1.0]]), "not symmetric positive definite"),
     "gibbs_continuous_actions": ({"kind": "gibbs", "basis": {"kind": "linear"}, "n_actions": 2,
                                   "temperature": 1.0}, "not an integer"),
+    # Found by the estimator's pass, then named by the policy's step check.
+    "theta_too_large": (dict(POLICY_1D, theta=[-1e300]), "at episode 0, step 0"),
+    "covariance_too_small": (dict(POLICY_1D, covariance=[[1e-320]]), "too large (or too small)"),
 }
 
 
@@ -99,6 +102,12 @@ def test_bad_policies_raise_value_error_with_the_commands_message(cli, tmp_path,
     # policy's.
     blamed = "demonstrations: " if case == "gibbs_continuous_actions" else "policy: "
     assert fragment in message and message.startswith(blamed)
+    if case.endswith("too_large"):
+        demos = small_demos()
+        with pytest.raises(ValueError) as info:
+            girl.fit(*demo_args(demos), policy, terminal=demos["terminal"], gamma=0.9,
+                     estimator="g")
+        assert str(info.value) == message
 
 
 def test_too_few_episodes_for_a_baseline(cli, tmp_path):

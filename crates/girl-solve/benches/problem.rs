@@ -6,7 +6,8 @@
 //! `user_path_gb_1000ep/pgirl/5` is the whole path of a Rust user holding the demonstrations as
 //! owned arrays and the policy as a policy-file spec, what `girl.fit` does for a Python user:
 //! `Dataset::new` (validation and finiteness scan; the arrays are moved, not copied), the policy
-//! built from its spec and checked on every step (`PolicySpec::build_for`), `IrlProblem::solve`.
+//! built from its spec for the estimators (`PolicySpec::build_for_estimation`: the estimator's
+//! pass checks the scores), `IrlProblem::solve`.
 #![allow(missing_docs)]
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -70,7 +71,7 @@ fn user_path(c: &mut Criterion) {
                     Dataset::new(dim, dim, dim, states, actions, features, offsets, terminal)
                         .unwrap();
                 let built = spec
-                    .build_for(&data, "policy", "demos", SizeLimit::default())
+                    .build_for_estimation(&data, "policy", "demos", SizeLimit::default())
                     .unwrap();
                 let solution = match &built.policy {
                     LoadedPolicy::Gaussian(p) => {

@@ -76,3 +76,11 @@ pub enum SolveError {
     #[error(transparent)]
     Mdp(#[from] girl_mdp::MdpError),
 }
+
+impl SolveError {
+    /// Whether the gradient estimation met a value that is not finite
+    /// ([`girl_gradient::GradientError::is_non_finite`]).
+    pub fn is_non_finite(&self) -> bool {
+        matches!(self, SolveError::Gradient(e) if e.is_non_finite())
+    }
+}
