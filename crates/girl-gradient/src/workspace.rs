@@ -1084,20 +1084,24 @@ fn gb_traverse<const KEEP: bool, P, W>(
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
 {
-    match gb_lanes(ctx.dims) {
-        Some(2) => {
-            return gb_traverse_lanes::<KEEP, 2, _, _>(ctx, s, episodes, partial, contrib, scores);
+    match (KEEP, gb_lanes(ctx.dims)) {
+        (true, Some(2)) => {
+            return gb_keep_lanes::<2, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
-        Some(4) => {
-            return gb_traverse_lanes::<KEEP, 4, _, _>(ctx, s, episodes, partial, contrib, scores);
+        (true, Some(4)) => {
+            return gb_keep_lanes::<4, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
-        Some(6) => {
-            return gb_traverse_lanes::<KEEP, 6, _, _>(ctx, s, episodes, partial, contrib, scores);
+        (true, Some(6)) => {
+            return gb_keep_lanes::<6, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
-        Some(_) => {
-            return gb_traverse_lanes::<KEEP, 8, _, _>(ctx, s, episodes, partial, contrib, scores);
+        (true, Some(_)) => {
+            return gb_keep_lanes::<8, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
-        None => {}
+        (false, Some(2)) => return gb_traverse_lanes::<2, _, _>(ctx, s, episodes, partial),
+        (false, Some(4)) => return gb_traverse_lanes::<4, _, _>(ctx, s, episodes, partial),
+        (false, Some(6)) => return gb_traverse_lanes::<6, _, _>(ctx, s, episodes, partial),
+        (false, Some(_)) => return gb_traverse_lanes::<8, _, _>(ctx, s, episodes, partial),
+        (_, None) => {}
     }
     let Dims { d, q, .. } = ctx.dims;
     let dq = d * q;
@@ -1200,7 +1204,7 @@ fn gb_traverse<const KEEP: bool, P, W>(
     }
 }
 
-/// Lanes of GB's register-width traversal ([`gb_traverse_lanes`]): the smallest of 2, 4, 6, 8
+/// Lanes of GB's register-width traversal ([`gb_traverse_lanes`], [`gb_keep_lanes`]): the smallest of 2, 4, 6, 8
 /// that holds `max(d, q)`, or `None` (blocked matrix products) above 8, where the products'
 /// fixed cost is small against their arithmetic.
 fn gb_lanes(dims: Dims) -> Option<usize> {
@@ -1224,14 +1228,79 @@ fn axpy<const L: usize>(acc: &mut [f64; L], a: &[f64; L], b: f64) {
     }
 }
 
-/// [`gb_traverse`] for `max(d, q) ≤ L ≤ 8`: the same partial sums and outputs, accumulated at
-/// every step in episode order, in rows of `L` lanes (components `p` for `X_t`, `Y_t`, `W_t`,
-/// `Z_t`; reward columns `r` for `X_i`; lanes beyond `d` or `q` stay 0) that the compiler
-/// keeps in vector registers: no buffered per-step vectors and no matrix product calls, whose
-/// fixed cost exceeds their arithmetic at these sizes. Per time step the rows are
-/// `[X_t,r (q) ; Y_t,r (q) ; W_t ; Z_t]` (fast path) or `[Y_t,r (q) ; Z_t ; W_t]` (`KEEP`),
-/// copied into the partial's layout at the end of the chunk.
-fn gb_traverse_lanes<const KEEP: bool, const L: usize, P, W>(
+/// [`gb_traverse`]'s fast path (`KEEP = false`) for `max(d, q) ≤ L ≤ 8`: the same partial
+/// sums, accumulated at every step in episode order, in rows of `L` lanes (components `p`;
+/// lanes beyond `d` stay 0) that the compiler keeps in vector registers: no buffered per-step
+/// vectors and no matrix product calls, whose fixed cost exceeds their arithmetic at these
+/// sizes. Per time step the rows are `[X_t,r (q) ; Y_t,r (q) ; W_t ; Z_t]`, copied into the
+/// partial's layout at the end of the chunk.
+fn gb_traverse_lanes<const L: usize, P, W>(
+    ctx: &Ctx<'_, P, W>,
+    s: &mut Scratch,
+    episodes: Range<usize>,
+    partial: &mut [f64],
+) where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { d, q, .. } = ctx.dims;
+    let t_max = ctx.gamma_pow.len();
+    let rows = 2 * q + 2;
+    s.size(d, q);
+    let acc = sized(&mut s.tmp, t_max * rows * L);
+    acc.fill(0.0);
+    let (acc, _) = acc.as_chunks_mut::<L>();
+    for i in episodes {
+        let ep = ctx.data.episode(i);
+        let mut running = [0.0; L];
+        for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+            let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+            let f = lanes::<L>(phi, w);
+            let g = lanes::<L>(&s.score, 1.0);
+            let mut sq = [0.0; L];
+            for l in 0..L {
+                running[l] += g[l];
+                sq[l] = running[l] * running[l];
+            }
+            let at = &mut acc[t * rows..(t + 1) * rows];
+            let (xs, rest) = at.split_at_mut(q);
+            let (ys, rest) = rest.split_at_mut(q);
+            for ((x, y), &fr) in xs.iter_mut().zip(ys.iter_mut()).zip(&f) {
+                axpy(x, &running, fr);
+                axpy(y, &sq, fr);
+            }
+            axpy(&mut rest[0], &running, 1.0);
+            axpy(&mut rest[1], &sq, 1.0);
+        }
+    }
+    // Into the partial's layout (gb_partial_len): T_max column-major blocks `2d × (q+1)`.
+    let wu = 2 * d;
+    let block = wu * (q + 1);
+    for (t, block_t) in partial[..t_max * block].chunks_exact_mut(block).enumerate() {
+        let at = &acc[t * rows..(t + 1) * rows];
+        for (col, r) in block_t.chunks_exact_mut(wu).zip(0..) {
+            if r < q {
+                col[..d].copy_from_slice(&at[r][..d]);
+                col[d..].copy_from_slice(&at[q + r][..d]);
+            } else {
+                col[..d].copy_from_slice(&at[2 * q][..d]);
+                col[d..].copy_from_slice(&at[2 * q + 1][..d]);
+            }
+        }
+    }
+}
+
+/// [`gb_traverse`] with `KEEP` for `max(d, q) ≤ L ≤ 8`: the same outputs and the same
+/// additions in the same order as the blocked route's definition (every sum in episode order,
+/// then time order within an episode), episode by episode in three tight passes over
+/// contiguous `[t][L]` buffers instead of one loop that interleaves the score with every sum:
+/// 1. the score pass: `S_t` (running sums of the scores) and `f_t = γᵗφ_t` into `run` and `fw`
+///    (lanes beyond `d` or `q` are 0), then `S_{t,p}` copied to `scores` as `[p][episode][t]`
+///    (zero beyond the episode's end) for the baseline correction;
+/// 2. the per-time-step sums, rows `[Y_t,r (q) ; Z_t ; W_t]` of `L` lanes (components `p`);
+/// 3. `X_i = Σ_t S_t f_tᵀ` in register blocks of two components `p` (`L` is even, so a block
+///    never leaves the lanes), written to `contrib[i]` (row-major `d × q`).
+fn gb_keep_lanes<const L: usize, P, W>(
     ctx: &Ctx<'_, P, W>,
     s: &mut Scratch,
     episodes: Range<usize>,
@@ -1246,94 +1315,80 @@ fn gb_traverse_lanes<const KEEP: bool, const L: usize, P, W>(
     let dq = d * q;
     let t_max = ctx.gamma_pow.len();
     let stride_p = EPISODES_PER_CHUNK * t_max;
-    let rows = if KEEP { q + 2 } else { 2 * q + 2 };
+    let rows = q + 2;
     let n_episodes = episodes.len();
     s.size(d, q);
     let acc = sized(&mut s.tmp, t_max * rows * L);
     acc.fill(0.0);
     let (acc, _) = acc.as_chunks_mut::<L>();
-    let x_rows = sized(&mut s.lhs, d * L);
-    let (x_rows, _) = x_rows.as_chunks_mut::<L>();
+    let steps_buf = sized(&mut s.lhs, 2 * t_max * L);
+    let (steps_buf, _) = steps_buf.as_chunks_mut::<L>();
+    let (run_buf, fw_buf) = steps_buf.split_at_mut(t_max);
     for (k, i) in episodes.enumerate() {
         let ep = ctx.data.episode(i);
+        let steps = ep.len();
         let mut running = [0.0; L];
-        x_rows.fill([0.0; L]);
-        for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+        let gammas = &ctx.gamma_pow[..steps];
+        for (((t, &w), run_t), fw_t) in gammas
+            .iter()
+            .enumerate()
+            .zip(&mut *run_buf)
+            .zip(&mut *fw_buf)
+        {
             let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
-            let f = lanes::<L>(phi, w);
             let g = lanes::<L>(&s.score, 1.0);
-            let mut sq = [0.0; L];
             for l in 0..L {
                 running[l] += g[l];
-                sq[l] = running[l] * running[l];
             }
-            let at = &mut acc[t * rows..(t + 1) * rows];
-            if KEEP {
-                let (ys, rest) = at.split_at_mut(q);
-                for (y, &fr) in ys.iter_mut().zip(&f) {
-                    axpy(y, &sq, fr);
-                }
-                axpy(&mut rest[0], &sq, 1.0);
-                axpy(&mut rest[1], &running, 1.0);
-                for (x, &sp) in x_rows.iter_mut().zip(&running) {
-                    axpy(x, &f, sp);
-                }
-                let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
-                for (slot, &v) in kept.zip(&running[..d]) {
-                    *slot = v;
-                }
-            } else {
-                let (xs, rest) = at.split_at_mut(q);
-                let (ys, rest) = rest.split_at_mut(q);
-                for ((x, y), &fr) in xs.iter_mut().zip(ys.iter_mut()).zip(&f) {
-                    axpy(x, &running, fr);
-                    axpy(y, &sq, fr);
-                }
-                axpy(&mut rest[0], &running, 1.0);
-                axpy(&mut rest[1], &sq, 1.0);
+            *run_t = running;
+            *fw_t = lanes::<L>(phi, w);
+        }
+        let (run, fw) = (&run_buf[..steps], &fw_buf[..steps]);
+        for p in 0..d {
+            let kept = &mut scores[p * stride_p + k * t_max..p * stride_p + (k + 1) * t_max];
+            let (head, tail) = kept.split_at_mut(steps);
+            for (x, s_t) in head.iter_mut().zip(run) {
+                *x = s_t[p];
             }
+            tail.fill(0.0);
         }
-        if !KEEP {
-            continue;
-        }
-        for t in ep.len()..t_max {
-            let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
-            kept.take(d).for_each(|v| *v = 0.0);
+        for ((at, s_t), f) in acc.chunks_exact_mut(rows).zip(run).zip(fw) {
+            let sq: [f64; L] = std::array::from_fn(|l| s_t[l] * s_t[l]);
+            let (ys, rest) = at.split_at_mut(q);
+            for (y, &fr) in ys.iter_mut().zip(f) {
+                axpy(y, &sq, fr);
+            }
+            axpy(&mut rest[0], &sq, 1.0);
+            axpy(&mut rest[1], s_t, 1.0);
         }
         let c_i = &mut contrib[k * dq..(k + 1) * dq];
-        for (c_row, x) in c_i.chunks_exact_mut(q).zip(&*x_rows) {
-            c_row.copy_from_slice(&x[..q]);
+        for p0 in (0..d).step_by(2) {
+            let mut x = [[0.0; L]; 2];
+            for (s_t, f) in run.iter().zip(fw) {
+                axpy(&mut x[0], f, s_t[p0]);
+                axpy(&mut x[1], f, s_t[p0 + 1]);
+            }
+            for (c_row, x_row) in c_i[p0 * q..].chunks_exact_mut(q).zip(&x) {
+                c_row.copy_from_slice(&x_row[..q]);
+            }
         }
     }
-    // Into the partial's layout (gb_partial_len): T_max column-major blocks, then with `KEEP`
-    // W_t (T_max × d) and Σ_i X_i, which is added here in episode order.
-    let wu = if KEEP { d } else { 2 * d };
-    let block = wu * (q + 1);
+    // Into the partial's layout (gb_partial_len): T_max column-major blocks `d × (q+1)`
+    // (columns Y_t,r, then Z_t), W_t (T_max × d), and Σ_i X_i, added here in episode order.
+    let block = d * (q + 1);
     let (blocks, rest) = partial.split_at_mut(t_max * block);
-    for (t, block_t) in blocks.chunks_exact_mut(block).enumerate() {
-        let at = &acc[t * rows..(t + 1) * rows];
-        for (col, r) in block_t.chunks_exact_mut(wu).zip(0..) {
-            if KEEP {
-                // Column r < q: Y_t,r; column q: Z_t.
-                col.copy_from_slice(&at[r][..d]);
-            } else if r < q {
-                col[..d].copy_from_slice(&at[r][..d]);
-                col[d..].copy_from_slice(&at[q + r][..d]);
-            } else {
-                col[..d].copy_from_slice(&at[2 * q][..d]);
-                col[d..].copy_from_slice(&at[2 * q + 1][..d]);
-            }
+    for (block_t, at) in blocks.chunks_exact_mut(block).zip(acc.chunks_exact(rows)) {
+        for (col, row) in block_t.chunks_exact_mut(d).zip(at) {
+            col.copy_from_slice(&row[..d]);
         }
     }
-    if KEEP {
-        let (w_sums, x_sum) = rest.split_at_mut(t_max * d);
-        for (w_t, at) in w_sums.chunks_exact_mut(d).zip(acc.chunks_exact(rows)) {
-            w_t.copy_from_slice(&at[q + 1][..d]);
-        }
-        for c_i in contrib[..n_episodes * dq].chunks_exact(dq) {
-            for (x, &c) in x_sum.iter_mut().zip(c_i) {
-                *x += c;
-            }
+    let (w_sums, x_sum) = rest.split_at_mut(t_max * d);
+    for (w_t, at) in w_sums.chunks_exact_mut(d).zip(acc.chunks_exact(rows)) {
+        w_t.copy_from_slice(&at[q + 1][..d]);
+    }
+    for c_i in contrib[..n_episodes * dq].chunks_exact(dq) {
+        for (x, &c) in x_sum.iter_mut().zip(c_i) {
+            *x += c;
         }
     }
 }
