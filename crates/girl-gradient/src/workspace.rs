@@ -1086,16 +1086,20 @@ fn gb_traverse<const KEEP: bool, P, W>(
 {
     match (KEEP, gb_lanes(ctx.dims)) {
         (true, Some(2)) => {
-            return gb_keep_lanes::<2, _, _>(ctx, s, episodes, partial, contrib, scores);
+            let kernel = KeepLanes::<2, 2, _, _>(ctx, s, episodes, partial, contrib, scores);
+            return pulp::Arch::new().dispatch(kernel);
         }
         (true, Some(4)) => {
-            return gb_keep_lanes::<4, _, _>(ctx, s, episodes, partial, contrib, scores);
+            let kernel = KeepLanes::<4, 2, _, _>(ctx, s, episodes, partial, contrib, scores);
+            return pulp::Arch::new().dispatch(kernel);
         }
         (true, Some(6)) => {
-            return gb_keep_lanes::<6, _, _>(ctx, s, episodes, partial, contrib, scores);
+            let kernel = KeepLanes::<6, 3, _, _>(ctx, s, episodes, partial, contrib, scores);
+            return pulp::Arch::new().dispatch(kernel);
         }
         (true, Some(_)) => {
-            return gb_keep_lanes::<8, _, _>(ctx, s, episodes, partial, contrib, scores);
+            let kernel = KeepLanes::<8, 4, _, _>(ctx, s, episodes, partial, contrib, scores);
+            return pulp::Arch::new().dispatch(kernel);
         }
         (false, Some(2)) => return gb_traverse_lanes::<2, _, _>(ctx, s, episodes, partial),
         (false, Some(4)) => return gb_traverse_lanes::<4, _, _>(ctx, s, episodes, partial),
@@ -1290,6 +1294,35 @@ fn gb_traverse_lanes<const L: usize, P, W>(
     }
 }
 
+/// [`gb_keep_lanes`] for pulp's run-time dispatch (the SIMD dispatch faer uses): compiled for
+/// the widest instruction set the CPU has (AVX2 where available, else the default x86-64
+/// target), `#[inline(always)]` down to the loops so that they are compiled inside the
+/// dispatched function. The operations and their order are the same either way (Rust never
+/// fuses a multiply and an add, and the lane kernels have no horizontal sums), so are the
+/// results, to the bit.
+struct KeepLanes<'k, 'c, const L: usize, const R: usize, P: ?Sized, W: ?Sized>(
+    &'k Ctx<'c, P, W>,
+    &'k mut Scratch,
+    Range<usize>,
+    &'k mut [f64],
+    &'k mut [f64],
+    &'k mut [f64],
+);
+
+impl<const L: usize, const R: usize, P, W> pulp::WithSimd for KeepLanes<'_, '_, L, R, P, W>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let Self(ctx, s, episodes, partial, contrib, scores) = self;
+        gb_keep_lanes::<L, R, _, _>(ctx, s, episodes, partial, contrib, scores);
+    }
+}
+
 /// [`gb_traverse`] with `KEEP` for `max(d, q) ≤ L ≤ 8`: the same outputs and the same
 /// additions in the same order as the blocked route's definition (every sum in episode order,
 /// then time order within an episode), episode by episode in three tight passes over
@@ -1298,9 +1331,11 @@ fn gb_traverse_lanes<const L: usize, P, W>(
 ///    (lanes beyond `d` or `q` are 0), then `S_{t,p}` copied to `scores` as `[p][episode][t]`
 ///    (zero beyond the episode's end) for the baseline correction;
 /// 2. the per-time-step sums, rows `[Y_t,r (q) ; Z_t ; W_t]` of `L` lanes (components `p`);
-/// 3. `X_i = Σ_t S_t f_tᵀ` in register blocks of two components `p` (`L` is even, so a block
-///    never leaves the lanes), written to `contrib[i]` (row-major `d × q`).
-fn gb_keep_lanes<const L: usize, P, W>(
+/// 3. `X_i = Σ_t S_t f_tᵀ` in register blocks of `R` components `p` (`R` divides `L`, so a
+///    block never leaves the lanes; `R·L ≤ 32` values stay in vector registers), written to
+///    `contrib[i]` (row-major `d × q`).
+#[inline(always)]
+fn gb_keep_lanes<const L: usize, const R: usize, P, W>(
     ctx: &Ctx<'_, P, W>,
     s: &mut Scratch,
     episodes: Range<usize>,
@@ -1324,18 +1359,32 @@ fn gb_keep_lanes<const L: usize, P, W>(
     let steps_buf = sized(&mut s.lhs, 2 * t_max * L);
     let (steps_buf, _) = steps_buf.as_chunks_mut::<L>();
     let (run_buf, fw_buf) = steps_buf.split_at_mut(t_max);
+    let (sd, ad) = (ctx.data.state_dim(), ctx.data.action_dim());
     for (k, i) in episodes.enumerate() {
         let ep = ctx.data.episode(i);
         let steps = ep.len();
         let mut running = [0.0; L];
         let gammas = &ctx.gamma_pow[..steps];
-        for (((t, &w), run_t), fw_t) in gammas
+        let pairs = ep
+            .states()
+            .chunks_exact(sd)
+            .zip(ep.actions().chunks_exact(ad));
+        let per_step = gammas
             .iter()
-            .enumerate()
             .zip(&mut *run_buf)
             .zip(&mut *fw_buf)
-        {
-            let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+            .zip(pairs);
+        for (t, (((&w, run_t), fw_t), (state, action))) in per_step.enumerate() {
+            ctx.policy.score(state, action, &mut s.score);
+            let phi = match ctx.rewards.lend_rewards(&ep, t) {
+                Some(lent) => lent,
+                None => {
+                    ctx.rewards.rewards(&ep, t, &mut s.phi);
+                    &s.phi
+                }
+            };
+            // Element by element (`lanes`): the wide loads of `running` must not wait for the
+            // score's narrower stores.
             let g = lanes::<L>(&s.score, 1.0);
             for l in 0..L {
                 running[l] += g[l];
@@ -1353,20 +1402,24 @@ fn gb_keep_lanes<const L: usize, P, W>(
             tail.fill(0.0);
         }
         for ((at, s_t), f) in acc.chunks_exact_mut(rows).zip(run).zip(fw) {
+            let s_t = *s_t;
             let sq: [f64; L] = std::array::from_fn(|l| s_t[l] * s_t[l]);
             let (ys, rest) = at.split_at_mut(q);
             for (y, &fr) in ys.iter_mut().zip(f) {
                 axpy(y, &sq, fr);
             }
             axpy(&mut rest[0], &sq, 1.0);
-            axpy(&mut rest[1], s_t, 1.0);
+            axpy(&mut rest[1], &s_t, 1.0);
         }
         let c_i = &mut contrib[k * dq..(k + 1) * dq];
-        for p0 in (0..d).step_by(2) {
-            let mut x = [[0.0; L]; 2];
+        for p0 in (0..d).step_by(R) {
+            let block = p0 / R;
+            let mut x = [[0.0; L]; R];
             for (s_t, f) in run.iter().zip(fw) {
-                axpy(&mut x[0], f, s_t[p0]);
-                axpy(&mut x[1], f, s_t[p0 + 1]);
+                let s_block = &s_t.as_chunks::<R>().0[block];
+                for (x_j, &s_p) in x.iter_mut().zip(s_block) {
+                    axpy(x_j, f, s_p);
+                }
             }
             for (c_row, x_row) in c_i[p0 * q..].chunks_exact_mut(q).zip(&x) {
                 c_row.copy_from_slice(&x_row[..q]);
@@ -1858,5 +1911,59 @@ where
 fn scale(v: &mut [f64], factor: f64) {
     for x in v {
         *x *= factor;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use pulp::Simd;
+
+    use super::*;
+    use crate::DatasetFeatures;
+
+    /// GB's `KEEP` lane kernel compiled for the CPU's widest SIMD (pulp's dispatch: AVX2 where
+    /// available) and for the default target (pulp's scalar fallback, what a CPU without AVX2
+    /// runs) writes the same bits: the claim behind [`KeepLanes`].
+    #[test]
+    fn keep_lanes_are_bit_identical_with_and_without_simd() {
+        let lqr = girl_envs::Lqr::paper(5).unwrap();
+        let policy = lqr.expert_policy(&[0.2; 5], 1.0).unwrap();
+        let n = 100;
+        let data = lqr.simulate(&policy, n, 7).unwrap();
+        let rewards = DatasetFeatures::of(&data);
+        let gamma = lqr.gamma();
+        let dims = validate(Estimator::GpomdpBaseline, &data, &policy, gamma, &rewards).unwrap();
+        let mut ws = Workspace::new();
+        ws.prepare(&data, gamma);
+        let ctx = Ctx {
+            data: &data,
+            policy: &policy,
+            rewards: &rewards,
+            dims,
+            gamma_pow: &ws.gamma_pow,
+        };
+        let t_max = ctx.gamma_pow.len();
+        let run = |simd: bool| {
+            let mut s = Scratch::default();
+            let mut partial = vec![0.0; gb_partial_len::<true>(dims, t_max)];
+            let mut contrib = vec![0.0; n * dims.d * dims.q];
+            let mut scores = vec![0.0; dims.d * EPISODES_PER_CHUNK * t_max];
+            let kernel = KeepLanes::<6, 3, _, _>(
+                &ctx,
+                &mut s,
+                0..n,
+                &mut partial,
+                &mut contrib,
+                &mut scores,
+            );
+            if simd {
+                pulp::Arch::new().dispatch(kernel);
+            } else {
+                pulp::Scalar::new().vectorize(kernel);
+            }
+            assert!(partial.iter().all(|v| v.is_finite()) && partial.iter().any(|&v| v != 0.0));
+            [partial, contrib, scores].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+        };
+        assert!(run(true) == run(false));
     }
 }
