@@ -28,11 +28,15 @@ pub struct Inradius {
     pub degenerate: bool,
 }
 
-/// `ρ̄` of docs/method.md §6 for the `q` columns `ĝ_i` of `d` (`d × q`): for points in general position
-/// the hull is a `(q−1)`-simplex with inradius `(q−1)·V_{q−1} / Σ_facets V_{q−2}`,
-/// `V_m = √det(EᵀE)/m! = Π σ_i(E)/m!` with `E` the `m` edge vectors from one vertex (products
-/// taken in log space). `q = 2`: half the segment length. If `σ_min(E) ≤ 1e-12·σ_max(E)` (or
-/// `d < q − 1`) then `ρ̄ = 0`.
+/// `ρ̄` of docs/method.md §6 for the `q` columns `ĝ_i` of `d` (`d × q`): for points in general
+/// position the hull is an `m`-simplex (`m = q − 1`), and its inradius is
+/// `ρ̄ = 1 / Σ_{i=0}^{m} 1/h_i`, `h_i` the height of vertex `i` over the opposite facet (the
+/// volume ratio `m·V_m / Σ_facets V_{m−1}` written with `V_m = F_i h_i / m`). `1/h_i = ‖∇λ_i‖`,
+/// the gradient of vertex `i`'s barycentric coordinate, a row of the pseudo-inverse of the edge
+/// matrix `E = [ĝ_1 − ĝ_0, …, ĝ_m − ĝ_0]`: with `E = U S Vᵀ`,
+/// `‖∇λ_i‖ = ‖S⁻¹ V_{i·}ᵀ‖` for `i ≥ 1` and `‖∇λ_0‖ = ‖S⁻¹ Σ_i V_{i·}ᵀ‖` (`λ_0 = 1 − Σ_i λ_i`),
+/// from one SVD of `E` (`S` scaled by `σ_max` so that nothing over- or underflows). `q = 2`: half
+/// the segment length. If `σ_min(E) ≤ 1e-12·σ_max(E)` (or `d < q − 1`) then `ρ̄ = 0`.
 pub fn inradius(d: &Mat<f64>) -> Result<Inradius> {
     check_finite(d.as_ref(), "the Jacobian")?;
     let (rows, q) = (d.nrows(), d.ncols());
@@ -52,38 +56,42 @@ pub fn inradius(d: &Mat<f64>) -> Result<Inradius> {
     if rows < q - 1 {
         return Ok(degenerate);
     }
-    // log-volume of the simplex with the given vertices (column indices).
-    let log_volume = |vertices: &[usize]| -> Result<Option<f64>> {
-        let m = vertices.len() - 1;
-        if m == 0 {
-            return Ok(Some(0.0)); // V_0 = 1
-        }
-        let v0 = vertices[0];
-        let e = Mat::from_fn(rows, m, |i, j| d[(i, vertices[j + 1])] - d[(i, v0)]);
-        let s = right_svd(e.as_ref())?.s;
-        let (smax, smin) = (s[0], s[m - 1]);
-        if smin <= AFFINE_RANK_TOL * smax {
-            return Ok(None);
-        }
-        let log_fact: f64 = (1..=m).map(|k| (k as f64).ln()).sum();
-        Ok(Some(s.iter().map(|x| x.ln()).sum::<f64>() - log_fact))
-    };
-    let all: Vec<usize> = (0..q).collect();
-    let Some(log_v) = log_volume(&all)? else {
+    let m = q - 1;
+    let edge = |i: usize, j: usize| d[(i, j + 1)] - d[(i, 0)];
+    // Scaled by a power of two (exactly) to a largest entry in [1, 2): the SVD loses accuracy
+    // on entries near the ends of the f64 range (12 % at 1e-300).
+    let largest = (0..m)
+        .flat_map(|j| (0..rows).map(move |i| (i, j)))
+        .fold(0.0f64, |a, (i, j)| a.max(edge(i, j).abs()));
+    if largest == 0.0 {
         return Ok(degenerate);
-    };
-    let mut facets = Vec::with_capacity(q);
-    for j in 0..q {
-        let verts: Vec<usize> = (0..q).filter(|&i| i != j).collect();
-        match log_volume(&verts)? {
-            Some(lv) => facets.push(lv),
-            None => return Ok(degenerate),
-        }
     }
-    let lmax = facets.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let log_sum = lmax + facets.iter().map(|l| (l - lmax).exp()).sum::<f64>().ln();
+    // Clamped so that both factors are normal (a subnormal largest entry ends up in [2⁻⁸, 1)).
+    let exponent = (largest.log2().floor() as i32).clamp(-1022, 1022);
+    let (down, up) = (2f64.powi(-exponent), 2f64.powi(exponent));
+    let e = Mat::from_fn(rows, m, |i, j| edge(i, j) * down);
+    let svd = right_svd(e.as_ref())?;
+    let (s, v) = (&svd.s, &svd.v);
+    let smax = s[0];
+    if !(s[m - 1] > AFFINE_RANK_TOL * smax) {
+        return Ok(degenerate);
+    }
+    // ‖∇λ_i‖·σ_max with the singular values scaled to (1e-12, 1].
+    let scaled_norm = |row: &dyn Fn(usize) -> f64| -> f64 {
+        (0..m)
+            .map(|k| {
+                let x = row(k) * (smax / s[k]);
+                x * x
+            })
+            .sum::<f64>()
+            .sqrt()
+    };
+    let mut sum = scaled_norm(&|k| (0..m).map(|i| v[(i, k)]).sum());
+    for i in 0..m {
+        sum += scaled_norm(&|k| v[(i, k)]);
+    }
     Ok(Inradius {
-        radius: (q - 1) as f64 * (log_v - log_sum).exp(),
+        radius: (smax / sum) * up,
         degenerate: false,
     })
 }
@@ -363,6 +371,78 @@ mod tests {
         assert!(inradius(&d).unwrap().degenerate);
         let d = Mat::from_fn(2, 4, |i, j| (i * 4 + j * j) as f64);
         assert_eq!(inradius(&d).unwrap().radius, 0.0);
+    }
+
+    /// `det(a)` by Gaussian elimination with partial pivoting (`a` is `n × n`, row-major).
+    fn determinant(mut a: Vec<f64>, n: usize) -> f64 {
+        let mut det = 1.0;
+        for c in 0..n {
+            let p = (c..n)
+                .max_by(|&i, &j| a[i * n + c].abs().total_cmp(&a[j * n + c].abs()))
+                .unwrap();
+            if p != c {
+                for k in 0..n {
+                    a.swap(c * n + k, p * n + k);
+                }
+                det = -det;
+            }
+            let pivot = a[c * n + c];
+            det *= pivot;
+            for i in c + 1..n {
+                let f = a[i * n + c] / pivot;
+                for k in c..n {
+                    a[i * n + k] -= f * a[c * n + k];
+                }
+            }
+        }
+        det
+    }
+
+    /// `√det(EᵀE)` of the simplex on columns `vertices` of `d` (`m!·V_m`; 1 for one point).
+    fn scaled_volume(d: &Mat<f64>, vertices: &[usize]) -> f64 {
+        let m = vertices.len() - 1;
+        let edge = |i: usize, k: usize| d[(i, vertices[k + 1])] - d[(i, vertices[0])];
+        let gram: Vec<f64> = (0..m * m)
+            .map(|jk| {
+                (0..d.nrows())
+                    .map(|i| edge(i, jk / m) * edge(i, jk % m))
+                    .sum()
+            })
+            .collect();
+        determinant(gram, m).sqrt()
+    }
+
+    #[test]
+    fn inradius_is_the_volume_ratio_on_random_simplices() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x00da_d105);
+        for _ in 0..300 {
+            let q = rng.random_range(2..9usize);
+            let rows = rng.random_range(q - 1..q + 4);
+            let d = Mat::from_fn(rows, q, |_, _| rng.random_range(-1.0..1.0));
+            // ρ̄ = m·V_m / Σ_facets V_{m−1} = √det(EᵀE) / Σ_j √det(E_jᵀE_j) (the m! cancel).
+            let all: Vec<usize> = (0..q).collect();
+            let facets: f64 = (0..q)
+                .map(|j| scaled_volume(&d, &[&all[..j], &all[j + 1..]].concat()))
+                .sum();
+            let want = scaled_volume(&d, &all) / facets;
+            let got = inradius(&d).unwrap();
+            assert!(!got.degenerate);
+            assert!(
+                (got.radius - want).abs() <= 1e-10 * want,
+                "q = {q}, rows = {rows}: {} against {want}",
+                got.radius
+            );
+            // Scale-equivariant, with no over- or underflow at extreme scales.
+            for scale in [1e-300, 1e300, 2f64.powi(-1000), 2f64.powi(1000)] {
+                let scaled = inradius(&(&d * faer::Scale(scale))).unwrap().radius;
+                let rel = (scaled / scale - got.radius).abs() / got.radius;
+                assert!(
+                    rel <= 1e-13,
+                    "q = {q}, rows = {rows}, scale {scale:e}: {rel:e}"
+                );
+            }
+        }
     }
 
     #[test]
