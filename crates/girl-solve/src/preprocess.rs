@@ -311,29 +311,13 @@ pub fn preprocess_dataset(
     let mut acc_max = vec![0.0f64; width];
     let mut acc_spread = vec![0.0f64; width];
     let mut acc_sumsq = vec![0.0f64; width];
-    let mut blocks = feats.chunks_exact(width);
-    let mut add_block = |block: &[f64]| {
-        let lanes = acc_max
-            .iter_mut()
-            .zip(acc_spread.iter_mut())
-            .zip(acc_sumsq.iter_mut())
-            .zip(block.iter().zip(&first_tiled));
-        for (((m, sp), ss), (&v, &f0)) in lanes {
-            // `if x > m` keeps `m` for a NaN `x`, as `m.max(x)` would.
-            let (a, dv) = (v.abs(), (v - f0).abs());
-            if a > *m {
-                *m = a;
-            }
-            if dv > *sp {
-                *sp = dv;
-            }
-            *ss += v * v;
-        }
-    };
-    for block in &mut blocks {
-        add_block(block);
-    }
-    add_block(blocks.remainder());
+    pulp::Arch::new().dispatch(FeatureStats {
+        feats,
+        first_tiled: &first_tiled,
+        acc_max: &mut acc_max,
+        acc_spread: &mut acc_spread,
+        acc_sumsq: &mut acc_sumsq,
+    });
     let mut max_abs = vec![0.0f64; q];
     let mut spread = vec![0.0f64; q];
     let mut sumsq = vec![0.0f64; q];
@@ -457,6 +441,55 @@ pub fn preprocess_dataset(
 
 /// Rows per block of the per-feature statistics' pass in [`preprocess_dataset`].
 const STAT_ROWS: usize = 8;
+
+/// The per-feature statistics' pass of [`preprocess_dataset`] for pulp's run-time dispatch (the
+/// SIMD dispatch faer uses): compiled for the widest instruction set the CPU has (AVX2 where
+/// available, else the default x86-64 target). Every lane does the same comparisons and the
+/// same additions in the same order either way, so the results are the same bits.
+struct FeatureStats<'a> {
+    /// The step-major features (`STAT_ROWS·q` values per block).
+    feats: &'a [f64],
+    /// The first step's features, repeated `STAT_ROWS` times.
+    first_tiled: &'a [f64],
+    /// Per lane: `max |φ|`, `max |φ − φ(0)|`, `Σ φ²`.
+    acc_max: &'a mut [f64],
+    acc_spread: &'a mut [f64],
+    acc_sumsq: &'a mut [f64],
+}
+
+impl pulp::WithSimd for FeatureStats<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(mut self, _: S) {
+        let width = self.first_tiled.len();
+        let mut blocks = self.feats.chunks_exact(width);
+        for block in &mut blocks {
+            self.add_block(block);
+        }
+        self.add_block(blocks.remainder());
+    }
+}
+
+impl FeatureStats<'_> {
+    #[inline(always)]
+    fn add_block(&mut self, block: &[f64]) {
+        let lanes = self
+            .acc_max
+            .iter_mut()
+            .zip(self.acc_spread.iter_mut())
+            .zip(self.acc_sumsq.iter_mut())
+            .zip(block.iter().zip(self.first_tiled));
+        for (((m, sp), ss), (&v, &f0)) in lanes {
+            // `max` keeps `m` for a NaN `x` (`m` is never NaN). Not `if x > m { m = x }`, which
+            // the compiler turns into a masked store, slow on AMD CPUs.
+            let (a, dv) = (v.abs(), (v - f0).abs());
+            *m = m.max(a);
+            *sp = sp.max(dv);
+            *ss += v * v;
+        }
+    }
+}
 
 /// Smallest eigenvalue of the unit-diagonal Gram matrix above which the QR is skipped. Its
 /// square root (1e-3) is far above `dependence_tol` (1e-10), and the Gram's rounding error
@@ -614,6 +647,51 @@ pub(crate) fn check_jacobian(d: MatRef<'_, f64>) -> Result<()> {
 mod tests {
     use super::*;
     use faer::Mat;
+
+    #[test]
+    fn feature_stats_give_the_same_bits_dispatched_and_on_the_default_target() {
+        use pulp::Simd;
+        for q in [1, 3, 5, 20] {
+            // 1003 rows: whole blocks and a remainder; signs, zeros and 600 orders of magnitude.
+            let feats: Vec<f64> = (0..1003 * q)
+                .map(|k| {
+                    let x = ((k as f64) * 0.618).sin();
+                    match k % 7 {
+                        0 => -0.0,
+                        1 => x * 1e-300,
+                        2 => x * 1e300,
+                        _ => x,
+                    }
+                })
+                .collect();
+            let first_tiled: Vec<f64> = feats[..q]
+                .iter()
+                .cycle()
+                .take(q * STAT_ROWS)
+                .copied()
+                .collect();
+            let run = |dispatched: bool| {
+                let width = q * STAT_ROWS;
+                let (mut m, mut sp, mut ss) =
+                    (vec![0.0; width], vec![0.0; width], vec![0.0; width]);
+                let stats = FeatureStats {
+                    feats: &feats,
+                    first_tiled: &first_tiled,
+                    acc_max: &mut m,
+                    acc_spread: &mut sp,
+                    acc_sumsq: &mut ss,
+                };
+                if dispatched {
+                    pulp::Arch::new().dispatch(stats);
+                } else {
+                    pulp::Scalar::new().vectorize(stats);
+                }
+                let bits = |v: Vec<f64>| v.into_iter().map(f64::to_bits).collect::<Vec<_>>();
+                (bits(m), bits(sp), bits(ss))
+            };
+            assert_eq!(run(true), run(false), "q = {q}");
+        }
+    }
 
     fn ds(
         features: Vec<f64>,
