@@ -432,7 +432,7 @@ impl PolicySpec {
         demos_name: &str,
         limit: girl_mdp::SizeLimit,
     ) -> Result<BuiltPolicy, PolicyFileError> {
-        let built = self.build_unchecked(data, source_name, demos_name, limit)?;
+        let built = self.build_for_estimation(data, source_name, demos_name, limit)?;
         check_numerics(&built.policy, data, source_name)?;
         Ok(built)
     }
@@ -446,18 +446,8 @@ impl PolicySpec {
     ///
     /// The estimators do not use the log-density, so where `build_for` would fail on a
     /// log-density that overflows while every score and the estimate are finite, the estimate
-    /// this enables is still the exact one of θ (docs/method.md §8).
+    /// this enables is still the exact one of θ (docs/method.md §3.1).
     pub fn build_for_estimation(
-        &self,
-        data: &Dataset,
-        source_name: &str,
-        demos_name: &str,
-        limit: girl_mdp::SizeLimit,
-    ) -> Result<BuiltPolicy, PolicyFileError> {
-        self.build_unchecked(data, source_name, demos_name, limit)
-    }
-
-    fn build_unchecked(
         &self,
         data: &Dataset,
         source_name: &str,
