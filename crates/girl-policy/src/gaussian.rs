@@ -390,9 +390,66 @@ impl DifferentiablePolicy for GaussianPolicy {
         }
         self.score_general(state, action, out);
     }
+
+    // The diagonal fast path of `score` over all steps, the same operations in the same order
+    // (the same bits), in rows of a compile-time width up to 8 (no loop over the components);
+    // inlined so that it is compiled inside the estimators' dispatched SIMD kernels. The
+    // general case stays out of line.
+    #[inline(always)]
+    fn score_steps(&self, states: &[f64], actions: &[f64], out: &mut [f64]) {
+        if let (MeanModel::Diagonal { dim }, Some(p)) = (&self.mean, &self.diag_precision) {
+            let (k, w) = (&self.theta[..], &p[..]);
+            match *dim {
+                1 => return diagonal_scores::<1>(k, w, states, actions, out),
+                2 => return diagonal_scores::<2>(k, w, states, actions, out),
+                3 => return diagonal_scores::<3>(k, w, states, actions, out),
+                4 => return diagonal_scores::<4>(k, w, states, actions, out),
+                5 => return diagonal_scores::<5>(k, w, states, actions, out),
+                6 => return diagonal_scores::<6>(k, w, states, actions, out),
+                7 => return diagonal_scores::<7>(k, w, states, actions, out),
+                8 => return diagonal_scores::<8>(k, w, states, actions, out),
+                _ => {}
+            }
+        }
+        self.score_steps_general(states, actions, out);
+    }
+}
+
+/// `g_{t,p} = s_{t,p} w_p (a_{t,p} − k_p s_{t,p})` for the rows `t` of `out` (`T × N`,
+/// `T = out.len() / N`), in [`GaussianPolicy::score`]'s order of operations.
+///
+/// # Panics
+///
+/// If `k`, `w` are shorter than `N` or `states`, `actions` than `T·N`.
+#[inline(always)]
+fn diagonal_scores<const N: usize>(
+    k: &[f64],
+    w: &[f64],
+    states: &[f64],
+    actions: &[f64],
+    out: &mut [f64],
+) {
+    let k: &[f64; N] = k[..N].try_into().expect("N gains");
+    let w: &[f64; N] = w[..N].try_into().expect("N precisions");
+    let (rows, _) = out.as_chunks_mut::<N>();
+    let len = rows.len() * N;
+    let (s_rows, _) = states[..len].as_chunks::<N>();
+    let (a_rows, _) = actions[..len].as_chunks::<N>();
+    for ((o, s), a) in rows.iter_mut().zip(s_rows).zip(a_rows) {
+        for j in 0..N {
+            o[j] = s[j] * w[j] * (a[j] - k[j] * s[j]);
+        }
+    }
 }
 
 impl GaussianPolicy {
+    /// [`DifferentiablePolicy::score_steps`] outside its fast path: per step, general or
+    /// diagonal with more than 8 components.
+    #[inline(never)]
+    fn score_steps_general(&self, states: &[f64], actions: &[f64], out: &mut [f64]) {
+        crate::score_each_step(self, states, actions, out);
+    }
+
     /// [`DifferentiablePolicy::score`] for every mean model and covariance but the diagonal
     /// fast path.
     #[inline(never)]
@@ -571,6 +628,68 @@ mod tests {
             for (x, y) in g1.iter().zip(&g2) {
                 prop_assert!((x - factor * y).abs() <= 1e-12 * x.abs().max(1.0));
             }
+        }
+    }
+
+    /// `score_steps` against `score` step by step, to the bit (`T` rows from `values`).
+    fn check_score_steps(policy: &GaussianPolicy, steps: usize, values: &[f64]) {
+        let (n, m, d) = (policy.state_dim(), policy.action_dim(), policy.n_params());
+        let value = |i: usize| values[i % values.len()] * (1.0 + i as f64 / 7.0);
+        let states: Vec<f64> = (0..steps * n).map(value).collect();
+        let actions: Vec<f64> = (0..steps * m).map(|i| value(i + 3 * n + 1)).collect();
+        let mut batched = vec![f64::NAN; steps * d];
+        policy.score_steps(&states, &actions, &mut batched);
+        let mut g = vec![0.0; d];
+        for t in 0..steps {
+            let (s, a) = (&states[t * n..(t + 1) * n], &actions[t * m..(t + 1) * m]);
+            policy.score(s, a, &mut g);
+            for (p, (x, y)) in batched[t * d..(t + 1) * d].iter().zip(&g).enumerate() {
+                assert_eq!(
+                    x.to_bits(),
+                    y.to_bits(),
+                    "step {t}, component {p}: {x} vs {y}"
+                );
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 96, rng_seed: proptest::test_runner::RngSeed::Fixed(13), ..ProptestConfig::default() })]
+
+        /// Every mean model and covariance kind: the diagonal fast path for 1..=8 components
+        /// (compile-time widths), 9 (per step), full covariances, linear and feature means.
+        #[test]
+        fn score_steps_is_score_at_every_step(
+            model in 0usize..6,
+            n in 1usize..10,
+            m in 1usize..4,
+            steps in 0usize..7,
+            values in proptest::collection::vec(-2.0f64..2.0, 128),
+        ) {
+            let diag_cov = |m: usize| {
+                let mut c = vec![0.0; m * m];
+                for i in 0..m { c[i * m + i] = 0.3 + values[100 + i].abs(); }
+                c
+            };
+            let policy = match model {
+                0 => GaussianPolicy::new(MeanModel::Diagonal { dim: n }, values[..n].to_vec(), diag_cov(n)),
+                1 => {
+                    let n = n.min(4);
+                    GaussianPolicy::new(MeanModel::Diagonal { dim: n }, values[..n].to_vec(), spd(n, &values[40..40 + n * n]))
+                }
+                2 => {
+                    let n = n.min(4);
+                    let model = MeanModel::Linear { state_dim: n, action_dim: m };
+                    GaussianPolicy::new(model, values[..n * m].to_vec(), spd(m, &values[40..40 + m * m]))
+                }
+                _ => {
+                    let basis = basis_for(model - 3, n.min(2), &values[60..]);
+                    let k = basis.dim();
+                    let model = MeanModel::Features { basis, action_dim: m };
+                    GaussianPolicy::new(model, values[..m * k].to_vec(), diag_cov(m))
+                }
+            }.unwrap();
+            check_score_steps(&policy, steps, &values);
         }
     }
 

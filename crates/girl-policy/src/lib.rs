@@ -68,4 +68,115 @@ pub trait DifferentiablePolicy: ActionSampler + Sync {
     fn log_density(&self, state: &[f64], action: &[f64]) -> f64;
     /// Writes the score `g = ∇_θ log π_θ(action | state)` into `out` (length `d`).
     fn score(&self, state: &[f64], action: &[f64], out: &mut [f64]);
+
+    /// The scores of `T` steps at once: row `t` of `out` (`T × d`, row-major) is
+    /// `g_t = ∇_θ log π_θ(a_t | s_t)` for row `t` of `states` (`T × n`) and of `actions`
+    /// (`T × m`), `T = out.len() / d`.
+    ///
+    /// Equal to [`score`](Self::score) step by step, to the bit (the default does exactly
+    /// that); implementations override it with a tight loop over the steps where the per-step
+    /// call dominates (the estimators call it once per episode). Must not allocate.
+    ///
+    /// # Panics
+    ///
+    /// If `states` or `actions` hold fewer than `T` rows.
+    #[inline]
+    fn score_steps(&self, states: &[f64], actions: &[f64], out: &mut [f64]) {
+        score_each_step(self, states, actions, out);
+    }
+}
+
+/// [`DifferentiablePolicy::score_steps`] by one [`score`](DifferentiablePolicy::score) call per
+/// step: the default, and the fallback of overrides outside their fast path.
+#[inline]
+pub(crate) fn score_each_step<P: DifferentiablePolicy + ?Sized>(
+    policy: &P,
+    states: &[f64],
+    actions: &[f64],
+    out: &mut [f64],
+) {
+    let (n, m, d) = (policy.state_dim(), policy.action_dim(), policy.n_params());
+    if d == 0 {
+        return;
+    }
+    for (t, g) in out.chunks_exact_mut(d).enumerate() {
+        let (s, a) = (&states[t * n..(t + 1) * n], &actions[t * m..(t + 1) * m]);
+        policy.score(s, a, g);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `policy.score_steps` against `policy.score` at each of the rows, to the bit.
+    fn assert_steps_are_scores(
+        policy: &impl DifferentiablePolicy,
+        states: &[f64],
+        actions: &[f64],
+    ) {
+        let (n, m, d) = (policy.state_dim(), policy.action_dim(), policy.n_params());
+        let steps = states.len() / n;
+        let mut batched = vec![0.5; steps * d];
+        policy.score_steps(states, actions, &mut batched);
+        let mut g = vec![0.0; d];
+        for t in 0..steps {
+            policy.score(
+                &states[t * n..(t + 1) * n],
+                &actions[t * m..(t + 1) * m],
+                &mut g,
+            );
+            let row = &batched[t * d..(t + 1) * d];
+            let same = row.iter().zip(&g).all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "step {t}: {row:?} vs {g:?}");
+        }
+    }
+
+    /// The default (per-step) implementation, on a Gibbs policy over 4 actions with a degree-3
+    /// basis, including an action outside the policy's set (a NaN score row).
+    #[test]
+    fn gibbs_score_steps_is_score_at_every_step() {
+        let basis = PolynomialBasis::new(2, 3).unwrap();
+        let d = 3 * basis.dim();
+        let theta: Vec<f64> = (0..d).map(|i| (i as f64 * 0.37).sin()).collect();
+        let policy = GibbsPolicy::new(basis, 4, 1, 0.7, theta).unwrap();
+        let states: Vec<f64> = (0..14).map(|i| (i as f64 * 0.61).cos() * 2.0).collect();
+        let actions = [0.0, 3.0, 1.0, 2.0, 2.0, 0.0, 1.0];
+        assert_steps_are_scores(&policy, &states, &actions);
+        let mut bad = vec![0.0; 2 * d];
+        policy.score_steps(&states[..4], &[1.0, 7.0], &mut bad);
+        assert!(bad[..d].iter().all(|x| x.is_finite()) && bad[d..].iter().all(|x| x.is_nan()));
+    }
+
+    /// [`spec::LoadedPolicy`] forwards to the policy it holds (the Gaussian's batched
+    /// diagonal path, the Gibbs default).
+    #[cfg(feature = "serde")]
+    #[test]
+    fn loaded_policies_forward_score_steps() {
+        let states: Vec<f64> = (0..18).map(|i| (i as f64 * 0.43).sin() * 3.0).collect();
+        let gaussian =
+            GaussianPolicy::isotropic(MeanModel::Diagonal { dim: 3 }, vec![-0.4, 0.9, -1.3], 1.5)
+                .unwrap();
+        let actions: Vec<f64> = (0..18).map(|i| (i as f64 * 0.29).cos()).collect();
+        let loaded = spec::LoadedPolicy::Gaussian(gaussian.clone());
+        assert_steps_are_scores(&loaded, &states, &actions);
+        let (mut direct, mut forwarded) = (vec![0.0; 18], vec![0.0; 18]);
+        gaussian.score_steps(&states, &actions, &mut direct);
+        loaded.score_steps(&states, &actions, &mut forwarded);
+        assert_eq!(direct, forwarded);
+        let gibbs = GibbsPolicy::new(
+            LinearBasis::new(2).unwrap(),
+            3,
+            0,
+            1.0,
+            vec![0.5, -1.0, 2.0, 0.25],
+        )
+        .unwrap();
+        let loaded = spec::LoadedPolicy::Gibbs(gibbs);
+        assert_steps_are_scores(
+            &loaded,
+            &states,
+            &[0.0, 1.0, 2.0, 2.0, 1.0, 0.0, 1.0, 2.0, 0.0],
+        );
+    }
 }

@@ -810,6 +810,14 @@ impl DifferentiablePolicy for LoadedPolicy {
             LoadedPolicy::Gibbs(p) => p.score(state, action, out),
         }
     }
+
+    #[inline]
+    fn score_steps(&self, states: &[f64], actions: &[f64], out: &mut [f64]) {
+        match self {
+            LoadedPolicy::Gaussian(p) => p.score_steps(states, actions, out),
+            LoadedPolicy::Gibbs(p) => p.score_steps(states, actions, out),
+        }
+    }
 }
 
 /// What a maximum-likelihood fit reported (`policy_fit` in `girl fit --json`).
