@@ -113,6 +113,8 @@ pub(crate) fn with_cached<R>(f: impl FnOnce(&mut Workspace) -> R) -> R {
 struct Scratch {
     /// `g_t` (length `d`).
     score: Vec<f64>,
+    /// The scores of one episode's steps, `[t][p]` (`T_max × d`, GB's lane kernel).
+    step_scores: Vec<f64>,
     /// `S_t` (or `Σ γᵏ g_k`, then `ψ_i`, for eNAC).
     running: Vec<f64>,
     /// Per-step rewards `φ(t)` when the source does not lend them (length `q`).
@@ -1327,7 +1329,9 @@ where
 /// additions in the same order as the blocked route's definition (every sum in episode order,
 /// then time order within an episode), episode by episode in three tight passes over
 /// contiguous `[t][L]` buffers instead of one loop that interleaves the score with every sum:
-/// 1. the score pass: `S_t` (running sums of the scores) and `f_t = γᵗφ_t` into `run` and `fw`
+/// 1. the score pass: the episode's scores `g_t` by one
+///    [`score_steps`](DifferentiablePolicy::score_steps) call, then `S_t` (running sums of
+///    the scores) and `f_t = γᵗφ_t` into `run` and `fw`
 ///    (lanes beyond `d` or `q` are 0), then `S_{t,p}` copied to `scores` as `[p][episode][t]`
 ///    (zero beyond the episode's end) for the baseline correction;
 /// 2. the per-time-step sums, rows `[Y_t,r (q) ; Z_t ; W_t]` of `L` lanes (components `p`);
@@ -1359,23 +1363,26 @@ fn gb_keep_lanes<const L: usize, const R: usize, P, W>(
     let steps_buf = sized(&mut s.lhs, 2 * t_max * L);
     let (steps_buf, _) = steps_buf.as_chunks_mut::<L>();
     let (run_buf, fw_buf) = steps_buf.split_at_mut(t_max);
-    let (sd, ad) = (ctx.data.state_dim(), ctx.data.action_dim());
+    // Rows of `dz` values: with d = 0 one zero per step, so that the rows still count the steps.
+    let dz = d.max(1);
+    let step_scores = sized(&mut s.step_scores, t_max * dz);
+    if d == 0 {
+        step_scores.fill(0.0);
+    }
     for (k, i) in episodes.enumerate() {
         let ep = ctx.data.episode(i);
         let steps = ep.len();
         let mut running = [0.0; L];
         let gammas = &ctx.gamma_pow[..steps];
-        let pairs = ep
-            .states()
-            .chunks_exact(sd)
-            .zip(ep.actions().chunks_exact(ad));
+        let g_ep = &mut step_scores[..steps * dz];
+        ctx.policy
+            .score_steps(ep.states(), ep.actions(), &mut g_ep[..steps * d]);
         let per_step = gammas
             .iter()
             .zip(&mut *run_buf)
             .zip(&mut *fw_buf)
-            .zip(pairs);
-        for (t, (((&w, run_t), fw_t), (state, action))) in per_step.enumerate() {
-            ctx.policy.score(state, action, &mut s.score);
+            .zip(g_ep.chunks_exact(dz));
+        for (t, (((&w, run_t), fw_t), g_t)) in per_step.enumerate() {
             let phi = match ctx.rewards.lend_rewards(&ep, t) {
                 Some(lent) => lent,
                 None => {
@@ -1383,9 +1390,8 @@ fn gb_keep_lanes<const L: usize, const R: usize, P, W>(
                     &s.phi
                 }
             };
-            // Element by element (`lanes`): the wide loads of `running` must not wait for the
-            // score's narrower stores.
-            let g = lanes::<L>(&s.score, 1.0);
+            // Element by element (`lanes`): a wide load must not wait for narrower stores.
+            let g = lanes::<L>(g_t, 1.0);
             for l in 0..L {
                 running[l] += g[l];
             }
