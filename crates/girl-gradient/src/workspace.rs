@@ -1238,7 +1238,9 @@ fn axpy<const L: usize>(acc: &mut [f64; L], a: &[f64; L], b: f64) {
 /// sums, accumulated at every step in episode order, in rows of `L` lanes (components `p`;
 /// lanes beyond `d` stay 0) that the compiler keeps in vector registers: no buffered per-step
 /// vectors and no matrix product calls, whose fixed cost exceeds their arithmetic at these
-/// sizes. Per time step the rows are `[X_t,r (q) ; Y_t,r (q) ; W_t ; Z_t]`, copied into the
+/// sizes. The scores of an episode come from one
+/// [`score_steps`](DifferentiablePolicy::score_steps) call. Per time step the rows are
+/// `[X_t,r (q) ; Y_t,r (q) ; W_t ; Z_t]`, copied into the
 /// partial's layout at the end of the chunk.
 fn gb_traverse_lanes<const L: usize, P, W>(
     ctx: &Ctx<'_, P, W>,
@@ -1256,13 +1258,32 @@ fn gb_traverse_lanes<const L: usize, P, W>(
     let acc = sized(&mut s.tmp, t_max * rows * L);
     acc.fill(0.0);
     let (acc, _) = acc.as_chunks_mut::<L>();
+    // The episode's scores by one `score_steps` call, rows of `dz` values (as in
+    // `gb_keep_lanes`: with d = 0 one zero per step).
+    let dz = d.max(1);
+    let step_scores = sized(&mut s.step_scores, t_max * dz);
+    if d == 0 {
+        step_scores.fill(0.0);
+    }
     for i in episodes {
         let ep = ctx.data.episode(i);
+        let steps = ep.len();
         let mut running = [0.0; L];
-        for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
-            let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
+        ctx.policy
+            .score_steps(ep.states(), ep.actions(), &mut step_scores[..steps * d]);
+        let per_step = ctx.gamma_pow[..steps]
+            .iter()
+            .zip(step_scores.chunks_exact(dz));
+        for (t, (&w, g_t)) in per_step.enumerate() {
+            let phi = match ctx.rewards.lend_rewards(&ep, t) {
+                Some(lent) => lent,
+                None => {
+                    ctx.rewards.rewards(&ep, t, &mut s.phi);
+                    &s.phi
+                }
+            };
             let f = lanes::<L>(phi, w);
-            let g = lanes::<L>(&s.score, 1.0);
+            let g = lanes::<L>(g_t, 1.0);
             let mut sq = [0.0; L];
             for l in 0..L {
                 running[l] += g[l];
