@@ -1086,22 +1086,34 @@ fn gb_traverse<const KEEP: bool, P, W>(
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
 {
+    let Dims { d, q, .. } = ctx.dims;
+    if KEEP && d == q {
+        // d = q ≤ 8: the kernel with both lengths known at compile time (loops over `d` and
+        // `q` unrolled, no run-time-length copies into the lanes).
+        match d {
+            1 => return keep_lanes::<2, 2, 1, _, _>(ctx, s, episodes, partial, contrib, scores),
+            2 => return keep_lanes::<2, 2, 2, _, _>(ctx, s, episodes, partial, contrib, scores),
+            3 => return keep_lanes::<4, 2, 3, _, _>(ctx, s, episodes, partial, contrib, scores),
+            4 => return keep_lanes::<4, 2, 4, _, _>(ctx, s, episodes, partial, contrib, scores),
+            5 => return keep_lanes::<6, 3, 5, _, _>(ctx, s, episodes, partial, contrib, scores),
+            6 => return keep_lanes::<6, 3, 6, _, _>(ctx, s, episodes, partial, contrib, scores),
+            7 => return keep_lanes::<8, 4, 7, _, _>(ctx, s, episodes, partial, contrib, scores),
+            8 => return keep_lanes::<8, 4, 8, _, _>(ctx, s, episodes, partial, contrib, scores),
+            _ => {}
+        }
+    }
     match (KEEP, gb_lanes(ctx.dims)) {
         (true, Some(2)) => {
-            let kernel = KeepLanes::<2, 2, _, _>(ctx, s, episodes, partial, contrib, scores);
-            return pulp::Arch::new().dispatch(kernel);
+            return keep_lanes::<2, 2, 0, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
         (true, Some(4)) => {
-            let kernel = KeepLanes::<4, 2, _, _>(ctx, s, episodes, partial, contrib, scores);
-            return pulp::Arch::new().dispatch(kernel);
+            return keep_lanes::<4, 2, 0, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
         (true, Some(6)) => {
-            let kernel = KeepLanes::<6, 3, _, _>(ctx, s, episodes, partial, contrib, scores);
-            return pulp::Arch::new().dispatch(kernel);
+            return keep_lanes::<6, 3, 0, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
         (true, Some(_)) => {
-            let kernel = KeepLanes::<8, 4, _, _>(ctx, s, episodes, partial, contrib, scores);
-            return pulp::Arch::new().dispatch(kernel);
+            return keep_lanes::<8, 4, 0, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
         (false, Some(2)) => return gb_traverse_lanes::<2, _, _>(ctx, s, episodes, partial),
         (false, Some(4)) => return gb_traverse_lanes::<4, _, _>(ctx, s, episodes, partial),
@@ -1109,7 +1121,6 @@ fn gb_traverse<const KEEP: bool, P, W>(
         (false, Some(_)) => return gb_traverse_lanes::<8, _, _>(ctx, s, episodes, partial),
         (_, None) => {}
     }
-    let Dims { d, q, .. } = ctx.dims;
     let dq = d * q;
     let t_max = ctx.gamma_pow.len();
     let (wu, wv) = (if KEEP { d } else { 2 * d }, q + 1);
@@ -1317,13 +1328,31 @@ fn gb_traverse_lanes<const L: usize, P, W>(
     }
 }
 
+/// Runs [`KeepLanes`] under pulp's run-time dispatch.
+#[allow(clippy::too_many_arguments)]
+fn keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
+    ctx: &Ctx<'_, P, W>,
+    s: &mut Scratch,
+    episodes: Range<usize>,
+    partial: &mut [f64],
+    contrib: &mut [f64],
+    scores: &mut [f64],
+) where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    debug_assert!(DQ == 0 || (ctx.dims.d == DQ && ctx.dims.q == DQ));
+    let kernel = KeepLanes::<L, R, DQ, _, _>(ctx, s, episodes, partial, contrib, scores);
+    pulp::Arch::new().dispatch(kernel);
+}
+
 /// [`gb_keep_lanes`] for pulp's run-time dispatch (the SIMD dispatch faer uses): compiled for
 /// the widest instruction set the CPU has (AVX2 where available, else the default x86-64
 /// target), `#[inline(always)]` down to the loops so that they are compiled inside the
 /// dispatched function. The operations and their order are the same either way (Rust never
 /// fuses a multiply and an add, and the lane kernels have no horizontal sums), so are the
 /// results, to the bit.
-struct KeepLanes<'k, 'c, const L: usize, const R: usize, P: ?Sized, W: ?Sized>(
+struct KeepLanes<'k, 'c, const L: usize, const R: usize, const DQ: usize, P: ?Sized, W: ?Sized>(
     &'k Ctx<'c, P, W>,
     &'k mut Scratch,
     Range<usize>,
@@ -1332,7 +1361,8 @@ struct KeepLanes<'k, 'c, const L: usize, const R: usize, P: ?Sized, W: ?Sized>(
     &'k mut [f64],
 );
 
-impl<const L: usize, const R: usize, P, W> pulp::WithSimd for KeepLanes<'_, '_, L, R, P, W>
+impl<const L: usize, const R: usize, const DQ: usize, P, W> pulp::WithSimd
+    for KeepLanes<'_, '_, L, R, DQ, P, W>
 where
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
@@ -1342,7 +1372,7 @@ where
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) {
         let Self(ctx, s, episodes, partial, contrib, scores) = self;
-        gb_keep_lanes::<L, R, _, _>(ctx, s, episodes, partial, contrib, scores);
+        gb_keep_lanes::<L, R, DQ, _, _>(ctx, s, episodes, partial, contrib, scores);
     }
 }
 
@@ -1359,8 +1389,10 @@ where
 /// 3. `X_i = Σ_t S_t f_tᵀ` in register blocks of `R` components `p` (`R` divides `L`, so a
 ///    block never leaves the lanes; `R·L ≤ 32` values stay in vector registers), written to
 ///    `contrib[i]` (row-major `d × q`).
+///
+/// `DQ > 0` says that `d = q = DQ`: the same kernel with both lengths compile-time constants.
 #[inline(always)]
-fn gb_keep_lanes<const L: usize, const R: usize, P, W>(
+fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
     ctx: &Ctx<'_, P, W>,
     s: &mut Scratch,
     episodes: Range<usize>,
@@ -1371,7 +1403,11 @@ fn gb_keep_lanes<const L: usize, const R: usize, P, W>(
     P: DifferentiablePolicy + ?Sized,
     W: StepRewards + ?Sized,
 {
-    let Dims { d, q, .. } = ctx.dims;
+    let (d, q) = if DQ > 0 {
+        (DQ, DQ)
+    } else {
+        (ctx.dims.d, ctx.dims.q)
+    };
     let dq = d * q;
     let t_max = ctx.gamma_pow.len();
     let stride_p = EPISODES_PER_CHUNK * t_max;
@@ -1975,7 +2011,7 @@ mod tests {
             let mut partial = vec![0.0; gb_partial_len::<true>(dims, t_max)];
             let mut contrib = vec![0.0; n * dims.d * dims.q];
             let mut scores = vec![0.0; dims.d * EPISODES_PER_CHUNK * t_max];
-            let kernel = KeepLanes::<6, 3, _, _>(
+            let kernel = KeepLanes::<6, 3, 5, _, _>(
                 &ctx,
                 &mut s,
                 0..n,
@@ -1992,5 +2028,62 @@ mod tests {
             [partial, contrib, scores].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
         };
         assert!(run(true) == run(false));
+    }
+
+    /// The `KEEP` kernel with `d = q` known at compile time (what [`gb_traverse`] runs for
+    /// `d = q ≤ 8`) writes the same bits as the one with run-time lengths, for every width.
+    #[test]
+    fn keep_lanes_with_compile_time_dims_are_bit_identical() {
+        for dim in 1..=8 {
+            let lqr = girl_envs::Lqr::paper(dim).unwrap();
+            let policy = lqr
+                .expert_policy(&vec![1.0 / dim as f64; dim], 1.0)
+                .unwrap();
+            let n = 100;
+            let data = lqr.simulate(&policy, n, 11).unwrap();
+            let rewards = DatasetFeatures::of(&data);
+            let gamma = lqr.gamma();
+            let dims = validate(Estimator::GpomdpBaseline, &data, &policy, gamma, &rewards);
+            let dims = dims.unwrap();
+            assert_eq!((dims.d, dims.q), (dim, dim));
+            let mut ws = Workspace::new();
+            ws.prepare(&data, gamma);
+            let ctx = Ctx {
+                data: &data,
+                policy: &policy,
+                rewards: &rewards,
+                dims,
+                gamma_pow: &ws.gamma_pow,
+            };
+            let t_max = ctx.gamma_pow.len();
+            let run = |exact: bool| {
+                let mut s = Scratch::default();
+                let mut partial = vec![0.0; gb_partial_len::<true>(dims, t_max)];
+                let mut contrib = vec![0.0; n * dim * dim];
+                let mut scores = vec![0.0; dim * EPISODES_PER_CHUNK * t_max];
+                let out = (&mut partial[..], &mut contrib[..], &mut scores[..]);
+                if exact {
+                    gb_traverse::<true, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2);
+                } else {
+                    match gb_lanes(dims) {
+                        Some(2) => {
+                            keep_lanes::<2, 2, 0, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2)
+                        }
+                        Some(4) => {
+                            keep_lanes::<4, 2, 0, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2)
+                        }
+                        Some(6) => {
+                            keep_lanes::<6, 3, 0, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2)
+                        }
+                        _ => keep_lanes::<8, 4, 0, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2),
+                    }
+                }
+                assert!(partial.iter().all(|v| v.is_finite()));
+                assert!(contrib.iter().any(|&v| v != 0.0));
+                [partial, contrib, scores]
+                    .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
+            assert!(run(true) == run(false), "dimension {dim}");
+        }
     }
 }
