@@ -1984,50 +1984,65 @@ mod tests {
     use super::*;
     use crate::DatasetFeatures;
 
-    /// GB's `KEEP` lane kernel compiled for the CPU's widest SIMD (pulp's dispatch: AVX2 where
-    /// available) and for the default target (pulp's scalar fallback, what a CPU without AVX2
-    /// runs) writes the same bits: the claim behind [`KeepLanes`].
-    #[test]
-    fn keep_lanes_are_bit_identical_with_and_without_simd() {
-        let lqr = girl_envs::Lqr::paper(5).unwrap();
-        let policy = lqr.expert_policy(&[0.2; 5], 1.0).unwrap();
-        let n = 100;
-        let data = lqr.simulate(&policy, n, 7).unwrap();
+    /// Runs `f` on GB's context for the paper LQR's expert in `dim` dimensions (equal weights)
+    /// on `n` episodes simulated with `seed`.
+    fn with_lqr_context(
+        dim: usize,
+        n: usize,
+        seed: u64,
+        f: impl FnOnce(&Ctx<'_, girl_policy::GaussianPolicy, DatasetFeatures>),
+    ) {
+        let lqr = girl_envs::Lqr::paper(dim).unwrap();
+        let weights = vec![1.0 / dim as f64; dim];
+        let policy = lqr.expert_policy(&weights, 1.0).unwrap();
+        let data = lqr.simulate(&policy, n, seed).unwrap();
         let rewards = DatasetFeatures::of(&data);
         let gamma = lqr.gamma();
         let dims = validate(Estimator::GpomdpBaseline, &data, &policy, gamma, &rewards).unwrap();
         let mut ws = Workspace::new();
         ws.prepare(&data, gamma);
-        let ctx = Ctx {
+        f(&Ctx {
             data: &data,
             policy: &policy,
             rewards: &rewards,
             dims,
             gamma_pow: &ws.gamma_pow,
-        };
-        let t_max = ctx.gamma_pow.len();
-        let run = |simd: bool| {
-            let mut s = Scratch::default();
-            let mut partial = vec![0.0; gb_partial_len::<true>(dims, t_max)];
-            let mut contrib = vec![0.0; n * dims.d * dims.q];
-            let mut scores = vec![0.0; dims.d * EPISODES_PER_CHUNK * t_max];
-            let kernel = KeepLanes::<6, 3, 5, _, _>(
-                &ctx,
-                &mut s,
-                0..n,
-                &mut partial,
-                &mut contrib,
-                &mut scores,
-            );
-            if simd {
-                pulp::Arch::new().dispatch(kernel);
-            } else {
-                pulp::Scalar::new().vectorize(kernel);
-            }
-            assert!(partial.iter().all(|v| v.is_finite()) && partial.iter().any(|&v| v != 0.0));
-            [partial, contrib, scores].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
-        };
-        assert!(run(true) == run(false));
+        });
+    }
+
+    /// GB's `KEEP` lane kernel compiled for the CPU's widest SIMD (pulp's dispatch: AVX2 where
+    /// available) and for the default target (pulp's scalar fallback, what a CPU without AVX2
+    /// runs) writes the same bits: the claim behind [`KeepLanes`].
+    #[test]
+    fn keep_lanes_are_bit_identical_with_and_without_simd() {
+        let n = 100;
+        with_lqr_context(5, n, 7, |ctx| {
+            let dims = ctx.dims;
+            let t_max = ctx.gamma_pow.len();
+            let run = |simd: bool| {
+                let mut s = Scratch::default();
+                let mut partial = vec![0.0; gb_partial_len::<true>(dims, t_max)];
+                let mut contrib = vec![0.0; n * dims.d * dims.q];
+                let mut scores = vec![0.0; dims.d * EPISODES_PER_CHUNK * t_max];
+                let kernel = KeepLanes::<6, 3, 5, _, _>(
+                    ctx,
+                    &mut s,
+                    0..n,
+                    &mut partial,
+                    &mut contrib,
+                    &mut scores,
+                );
+                if simd {
+                    pulp::Arch::new().dispatch(kernel);
+                } else {
+                    pulp::Scalar::new().vectorize(kernel);
+                }
+                assert!(partial.iter().all(|v| v.is_finite()) && partial.iter().any(|&v| v != 0.0));
+                [partial, contrib, scores]
+                    .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
+            assert!(run(true) == run(false));
+        });
     }
 
     /// The `KEEP` kernel with `d = q` known at compile time (what [`gb_traverse`] runs for
@@ -2035,55 +2050,42 @@ mod tests {
     #[test]
     fn keep_lanes_with_compile_time_dims_are_bit_identical() {
         for dim in 1..=8 {
-            let lqr = girl_envs::Lqr::paper(dim).unwrap();
-            let policy = lqr
-                .expert_policy(&vec![1.0 / dim as f64; dim], 1.0)
-                .unwrap();
             let n = 100;
-            let data = lqr.simulate(&policy, n, 11).unwrap();
-            let rewards = DatasetFeatures::of(&data);
-            let gamma = lqr.gamma();
-            let dims = validate(Estimator::GpomdpBaseline, &data, &policy, gamma, &rewards);
-            let dims = dims.unwrap();
-            assert_eq!((dims.d, dims.q), (dim, dim));
-            let mut ws = Workspace::new();
-            ws.prepare(&data, gamma);
-            let ctx = Ctx {
-                data: &data,
-                policy: &policy,
-                rewards: &rewards,
-                dims,
-                gamma_pow: &ws.gamma_pow,
-            };
-            let t_max = ctx.gamma_pow.len();
-            let run = |exact: bool| {
-                let mut s = Scratch::default();
-                let mut partial = vec![0.0; gb_partial_len::<true>(dims, t_max)];
-                let mut contrib = vec![0.0; n * dim * dim];
-                let mut scores = vec![0.0; dim * EPISODES_PER_CHUNK * t_max];
-                let out = (&mut partial[..], &mut contrib[..], &mut scores[..]);
-                if exact {
-                    gb_traverse::<true, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2);
-                } else {
-                    match gb_lanes(dims) {
-                        Some(2) => {
-                            keep_lanes::<2, 2, 0, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2)
+            with_lqr_context(dim, n, 11, |ctx| {
+                let dims = ctx.dims;
+                assert_eq!((dims.d, dims.q), (dim, dim));
+                let t_max = ctx.gamma_pow.len();
+                let run = |exact: bool| {
+                    let mut s = Scratch::default();
+                    let mut partial = vec![0.0; gb_partial_len::<true>(dims, t_max)];
+                    let mut contrib = vec![0.0; n * dim * dim];
+                    let mut scores = vec![0.0; dim * EPISODES_PER_CHUNK * t_max];
+                    let out = (&mut partial[..], &mut contrib[..], &mut scores[..]);
+                    if exact {
+                        gb_traverse::<true, _, _>(ctx, &mut s, 0..n, out.0, out.1, out.2);
+                    } else {
+                        match gb_lanes(dims) {
+                            Some(2) => {
+                                keep_lanes::<2, 2, 0, _, _>(ctx, &mut s, 0..n, out.0, out.1, out.2)
+                            }
+                            Some(4) => {
+                                keep_lanes::<4, 2, 0, _, _>(ctx, &mut s, 0..n, out.0, out.1, out.2)
+                            }
+                            Some(6) => {
+                                keep_lanes::<6, 3, 0, _, _>(ctx, &mut s, 0..n, out.0, out.1, out.2)
+                            }
+                            _ => {
+                                keep_lanes::<8, 4, 0, _, _>(ctx, &mut s, 0..n, out.0, out.1, out.2)
+                            }
                         }
-                        Some(4) => {
-                            keep_lanes::<4, 2, 0, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2)
-                        }
-                        Some(6) => {
-                            keep_lanes::<6, 3, 0, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2)
-                        }
-                        _ => keep_lanes::<8, 4, 0, _, _>(&ctx, &mut s, 0..n, out.0, out.1, out.2),
                     }
-                }
-                assert!(partial.iter().all(|v| v.is_finite()));
-                assert!(contrib.iter().any(|&v| v != 0.0));
-                [partial, contrib, scores]
-                    .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
-            };
-            assert!(run(true) == run(false), "dimension {dim}");
+                    assert!(partial.iter().all(|v| v.is_finite()));
+                    assert!(contrib.iter().any(|&v| v != 0.0));
+                    [partial, contrib, scores]
+                        .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                };
+                assert!(run(true) == run(false), "dimension {dim}");
+            });
         }
     }
 }
