@@ -188,8 +188,7 @@ fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
-/// Score of step `t` into `score`; the step's rewards, lent by the source or written into
-/// `phi`.
+/// Score of step `t` into `score`; the step's rewards ([`step_rewards`]).
 #[inline(always)]
 fn observe<'a: 'p, 'p, P, W>(
     policy: &P,
@@ -204,6 +203,17 @@ where
     W: StepRewards + ?Sized,
 {
     policy.score(ep.state(t), ep.action(t), score);
+    step_rewards(rewards, ep, t, phi)
+}
+
+/// The rewards of step `t`, lent by the source or written into `phi`.
+#[inline(always)]
+fn step_rewards<'a: 'p, 'p, W: StepRewards + ?Sized>(
+    rewards: &W,
+    ep: &Episode<'a>,
+    t: usize,
+    phi: &'p mut [f64],
+) -> &'p [f64] {
     match rewards.lend_rewards(ep, t) {
         Some(lent) => lent,
         None => {
@@ -417,13 +427,7 @@ where
         for step in 0..ep.len() {
             ctx.policy
                 .score(ep.state(step), ep.action(step), &mut score);
-            let rewards = match ctx.rewards.lend_rewards(&ep, step) {
-                Some(lent) => lent,
-                None => {
-                    ctx.rewards.rewards(&ep, step, &mut phi);
-                    &phi[..]
-                }
-            };
+            let rewards = step_rewards(ctx.rewards, &ep, step, &mut phi);
             for (quantity, values) in [(Quantity::Score, &score[..]), (Quantity::Reward, rewards)] {
                 if let Some(component) = values.iter().position(|v| !v.is_finite()) {
                     return GradientError::NonFinite {
@@ -1286,13 +1290,7 @@ fn gb_traverse_lanes<const L: usize, P, W>(
             .iter()
             .zip(step_scores.chunks_exact(dz));
         for (t, (&w, g_t)) in per_step.enumerate() {
-            let phi = match ctx.rewards.lend_rewards(&ep, t) {
-                Some(lent) => lent,
-                None => {
-                    ctx.rewards.rewards(&ep, t, &mut s.phi);
-                    &s.phi
-                }
-            };
+            let phi = step_rewards(ctx.rewards, &ep, t, &mut s.phi);
             let f = lanes::<L>(phi, w);
             let g = lanes::<L>(g_t, 1.0);
             let mut sq = [0.0; L];
@@ -1440,13 +1438,7 @@ fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
             .zip(&mut *fw_buf)
             .zip(g_ep.chunks_exact(dz));
         for (t, (((&w, run_t), fw_t), g_t)) in per_step.enumerate() {
-            let phi = match ctx.rewards.lend_rewards(&ep, t) {
-                Some(lent) => lent,
-                None => {
-                    ctx.rewards.rewards(&ep, t, &mut s.phi);
-                    &s.phi
-                }
-            };
+            let phi = step_rewards(ctx.rewards, &ep, t, &mut s.phi);
             // Element by element (`lanes`): a wide load must not wait for narrower stores.
             let g = lanes::<L>(g_t, 1.0);
             for l in 0..L {

@@ -633,24 +633,11 @@ mod tests {
 
     /// `score_steps` against `score` step by step, to the bit (`T` rows from `values`).
     fn check_score_steps(policy: &GaussianPolicy, steps: usize, values: &[f64]) {
-        let (n, m, d) = (policy.state_dim(), policy.action_dim(), policy.n_params());
+        let (n, m) = (policy.state_dim(), policy.action_dim());
         let value = |i: usize| values[i % values.len()] * (1.0 + i as f64 / 7.0);
         let states: Vec<f64> = (0..steps * n).map(value).collect();
         let actions: Vec<f64> = (0..steps * m).map(|i| value(i + 3 * n + 1)).collect();
-        let mut batched = vec![f64::NAN; steps * d];
-        policy.score_steps(&states, &actions, &mut batched);
-        let mut g = vec![0.0; d];
-        for t in 0..steps {
-            let (s, a) = (&states[t * n..(t + 1) * n], &actions[t * m..(t + 1) * m]);
-            policy.score(s, a, &mut g);
-            for (p, (x, y)) in batched[t * d..(t + 1) * d].iter().zip(&g).enumerate() {
-                assert_eq!(
-                    x.to_bits(),
-                    y.to_bits(),
-                    "step {t}, component {p}: {x} vs {y}"
-                );
-            }
-        }
+        crate::tests::assert_steps_are_scores(policy, &states, &actions);
     }
 
     proptest! {

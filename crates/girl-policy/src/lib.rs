@@ -109,15 +109,16 @@ pub(crate) fn score_each_step<P: DifferentiablePolicy + ?Sized>(
 mod tests {
     use super::*;
 
-    /// `policy.score_steps` against `policy.score` at each of the rows, to the bit.
-    fn assert_steps_are_scores(
+    /// `policy.score_steps` against `policy.score` at each of the rows, to the bit (the rows
+    /// of `out` start as a sentinel, so a row left unwritten is caught).
+    pub(crate) fn assert_steps_are_scores(
         policy: &impl DifferentiablePolicy,
         states: &[f64],
         actions: &[f64],
     ) {
         let (n, m, d) = (policy.state_dim(), policy.action_dim(), policy.n_params());
         let steps = states.len() / n;
-        let mut batched = vec![0.5; steps * d];
+        let mut batched = vec![f64::NAN; steps * d];
         policy.score_steps(states, actions, &mut batched);
         let mut g = vec![0.0; d];
         for t in 0..steps {
