@@ -66,7 +66,7 @@ pub struct Workspace {
     /// [`Workspace::estimate`] only.
     contrib: Vec<f64>,
     /// Per-episode data of the traversal: `[S⁽ⁱ⁾ ; R_i]` (RB), `[ψ_i ; R_i]` (eNAC), the running
-    /// scores `S_{t,p}` chunk by chunk as `[p][episode][t]` (GB), [`Workspace::estimate`] only.
+    /// scores `S_{t,p}` chunk by chunk as `[episode][p][t]` (GB), [`Workspace::estimate`] only.
     per_episode: Vec<f64>,
     /// Baselines of RB (`d × q`, row-major) and GB (`[p][t][r]`) for the contributions; the
     /// mean of the contributions in the statistics.
@@ -1066,19 +1066,21 @@ fn gb_partial_len<const KEEP: bool>(dims: Dims, t_max: usize) -> usize {
 
 /// GB's traversal of one chunk of episodes, shared by the fast path (`KEEP = false`) and
 /// [`Workspace::estimate`] (`KEEP = true`); the two differ only in what is kept of the
-/// running scores `S_t`.
+/// running scores `S_t`. Up to 8 lanes ([`gb_lanes`]) both run register-width kernels
+/// ([`gb_traverse_lanes`], [`gb_keep_lanes`]); above, `KEEP` runs [`gb_keep_blocked`] and the
+/// fast path the blocked products below.
 ///
-/// Blocks of episodes buffer, per step `t`, a left column `u` and the right column
-/// `v = [γᵗφ_t ; 1]` (zero columns for episodes shorter than `t + 1`); then one faer product
-/// per `t` adds `U_t V_tᵀ` to the chunk's block `t` (column-major `wu × (q+1)`).
-/// - Fast path: `u = [S_t ; S_t²]` (`wu = 2d`): block `t` is `[X_t ; Y_t]` in its first `q`
-///   columns (`X_t = Σ_i S_t ⊗ γᵗφ_t`, `Y_t = Σ_i S_t² ⊗ γᵗφ_t`, componentwise squares) and
+/// - Fast path: blocks of episodes buffer, per step `t`, a left column `u = [S_t ; S_t²]`
+///   (`2d`) and the right column `v = [γᵗφ_t ; 1]` (zero columns for episodes shorter than
+///   `t + 1`); then one faer product per `t` adds `U_t V_tᵀ` to the chunk's block `t`
+///   (column-major `2d × (q+1)`): `[X_t ; Y_t]` in its first `q` columns
+///   (`X_t = Σ_i S_t ⊗ γᵗφ_t`, `Y_t = Σ_i S_t² ⊗ γᵗφ_t`, componentwise squares) and
 ///   `[W_t ; Z_t]` in the last (`W_t = Σ_i S_t`, `Z_t = Σ_i S_t²`).
-/// - `KEEP`: `u = S_t²` (`wu = d`): block `t` is `[Y_t | Z_t]`. The running scores go to
-///   `scores` as `[p][episode in chunk][t]` (`p` strides of `EPISODES_PER_CHUNK · T_max`,
-///   zero beyond an episode's end), `W_t` to the `T_max × d` values after the blocks, each
-///   episode's `X_i = Σ_t S_t (γᵗφ_t)ᵀ` (one `d × T_i × q` product) to `contrib[i]`
-///   (row-major `d × q`) and `Σ_i X_i` to the last `d·q` values of `partial`.
+/// - `KEEP`: block `t` is `[Y_t | Z_t]` (`d × (q+1)`). The running scores go to `scores` as
+///   `[episode in chunk][p][t]` (rows of `T_max`, zero beyond an
+///   episode's end), `W_t` to the `T_max × d` values after the blocks, each episode's
+///   `X_i = Σ_t S_t (γᵗφ_t)ᵀ` to `contrib[i]` (row-major `d × q`) and `Σ_i X_i` to the last
+///   `d·q` values of `partial`.
 fn gb_traverse<const KEEP: bool, P, W>(
     ctx: &Ctx<'_, P, W>,
     s: &mut Scratch,
@@ -1107,6 +1109,7 @@ fn gb_traverse<const KEEP: bool, P, W>(
         }
     }
     match (KEEP, gb_lanes(ctx.dims)) {
+        (true, None) => return keep_blocked(ctx, s, episodes, partial, contrib, scores),
         (true, Some(2)) => {
             return keep_lanes::<2, 2, 0, _, _>(ctx, s, episodes, partial, contrib, scores);
         }
@@ -1125,14 +1128,11 @@ fn gb_traverse<const KEEP: bool, P, W>(
         (false, Some(_)) => return gb_traverse_lanes::<8, _, _>(ctx, s, episodes, partial),
         (_, None) => {}
     }
-    let dq = d * q;
+    // The fast path above 8 lanes (every `KEEP` case has returned).
     let t_max = ctx.gamma_pow.len();
-    let (wu, wv) = (if KEEP { d } else { 2 * d }, q + 1);
+    let (wu, wv) = (2 * d, q + 1);
     let block = wu * wv;
     let per_block = gb_block(t_max, wu + wv);
-    let stride_p = EPISODES_PER_CHUNK * t_max;
-    let (blocks, rest) = partial.split_at_mut(t_max * block);
-    let (w_sums, x_sum) = rest.split_at_mut(if KEEP { t_max * d } else { 0 });
     s.size(d, q);
     let lhs = sized(&mut s.lhs, t_max * per_block * wu);
     let rhs = sized(&mut s.rhs, t_max * per_block * wv);
@@ -1140,7 +1140,6 @@ fn gb_traverse<const KEEP: bool, P, W>(
     for first in episodes.clone().step_by(per_block) {
         let len = per_block.min(episodes.end - first);
         for e in 0..len {
-            let k = first - episodes.start + e;
             let ep = ctx.data.episode(first + e);
             running.fill(0.0);
             for (t, &w) in ctx.gamma_pow.iter().enumerate() {
@@ -1150,34 +1149,15 @@ fn gb_traverse<const KEEP: bool, P, W>(
                 if t >= ep.len() {
                     u.fill(0.0);
                     v.fill(0.0);
-                    if KEEP {
-                        let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
-                        kept.take(d).for_each(|x| *x = 0.0);
-                    }
                     continue;
                 }
                 let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
-                if KEEP {
-                    for ((x, us2), &g) in running.iter_mut().zip(u.iter_mut()).zip(&s.score) {
-                        *x += g;
-                        *us2 = *x * *x;
-                    }
-                    for (wt, &x) in w_sums[t * d..(t + 1) * d].iter_mut().zip(&*running) {
-                        *wt += x;
-                    }
-                    // S_{t,p} for p = 0..d, `stride_p` apart.
-                    let kept = scores[k * t_max + t..].iter_mut().step_by(stride_p);
-                    for (slot, &x) in kept.zip(&*running) {
-                        *slot = x;
-                    }
-                } else {
-                    let (u_s, u_s2) = u.split_at_mut(d);
-                    let per_component = running.iter_mut().zip(u_s).zip(u_s2);
-                    for (((x, us), us2), &g) in per_component.zip(&s.score) {
-                        *x += g;
-                        *us = *x;
-                        *us2 = *x * *x;
-                    }
+                let (u_s, u_s2) = u.split_at_mut(d);
+                let per_component = running.iter_mut().zip(u_s).zip(u_s2);
+                for (((x, us), us2), &g) in per_component.zip(&s.score) {
+                    *x += g;
+                    *us = *x;
+                    *us2 = *x * *x;
                 }
                 for (c, &f) in v.iter_mut().zip(phi) {
                     *c = w * f;
@@ -1187,40 +1167,13 @@ fn gb_traverse<const KEEP: bool, P, W>(
         }
         for t in 0..t_max {
             add_products(
-                &mut blocks[t * block..(t + 1) * block],
+                &mut partial[t * block..(t + 1) * block],
                 &lhs[t * per_block * wu..(t + 1) * per_block * wu],
                 &rhs[t * per_block * wv..(t + 1) * per_block * wv],
                 wu,
                 wv,
                 len,
             );
-        }
-        if !KEEP {
-            continue;
-        }
-        for e in 0..len {
-            let k = first - episodes.start + e;
-            let steps = ctx.data.episode(first + e).len();
-            let c_i = &mut contrib[k * dq..(k + 1) * dq];
-            if steps == 0 {
-                c_i.fill(0.0);
-                continue;
-            }
-            let s_i =
-                MatRef::from_row_major_slice_with_stride(&scores[k * t_max..], d, steps, stride_p);
-            let f_i =
-                MatRef::from_row_major_slice_with_stride(&rhs[e * wv..], steps, q, per_block * wv);
-            matmul(
-                MatMut::from_row_major_slice_mut(c_i, d, q),
-                Accum::Replace,
-                s_i,
-                f_i,
-                1.0,
-                Par::Seq,
-            );
-            for (x, &c) in x_sum.iter_mut().zip(&*c_i) {
-                *x += c;
-            }
         }
     }
 }
@@ -1381,7 +1334,7 @@ where
 /// 1. the score pass: the episode's scores `g_t` by one
 ///    [`score_steps`](DifferentiablePolicy::score_steps) call, then `S_t` (running sums of
 ///    the scores) and `f_t = γᵗφ_t` into `run` and `fw`
-///    (lanes beyond `d` or `q` are 0), then `S_{t,p}` copied to `scores` as `[p][episode][t]`
+///    (lanes beyond `d` or `q` are 0), then `S_{t,p}` copied to `scores` as `[episode][p][t]`
 ///    (zero beyond the episode's end) for the baseline correction;
 /// 2. the per-time-step sums, rows `[Y_t,r (q) ; Z_t ; W_t]` of `L` lanes (components `p`);
 /// 3. `X_i = Σ_t S_t f_tᵀ` in register blocks of `R` components `p` (`R` divides `L`, so a
@@ -1408,7 +1361,6 @@ fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
     };
     let dq = d * q;
     let t_max = ctx.gamma_pow.len();
-    let stride_p = EPISODES_PER_CHUNK * t_max;
     let rows = q + 2;
     let n_episodes = episodes.len();
     s.size(d, q);
@@ -1449,7 +1401,7 @@ fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
         }
         let (run, fw) = (&run_buf[..steps], &fw_buf[..steps]);
         for p in 0..d {
-            let kept = &mut scores[p * stride_p + k * t_max..p * stride_p + (k + 1) * t_max];
+            let kept = &mut scores[(k * d + p) * t_max..(k * d + p + 1) * t_max];
             let (head, tail) = kept.split_at_mut(steps);
             for (x, s_t) in head.iter_mut().zip(run) {
                 *x = s_t[p];
@@ -1498,6 +1450,189 @@ fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
         for (x, &c) in x_sum.iter_mut().zip(c_i) {
             *x += c;
         }
+    }
+}
+
+/// [`gb_traverse`] with `KEEP` for `max(d, q) > 8`: the same outputs, episode by episode in
+/// blocks of [`gb_block`] episodes, with the per-step work in loops over contiguous rows (the
+/// compiler vectorizes them; pulp's dispatch compiles them for AVX2 where the CPU has it) and
+/// the arithmetic in faer products:
+/// 1. per episode, its scores `g_t` by one [`score_steps`](DifferentiablePolicy::score_steps)
+///    call; then per step `S_t = S_{t−1} + g_t` into `run` (`[t][p]`), `S_t²` into `squares`
+///    and `f_t = γᵗφ_t` into `fw` (both `[episode in block][t][·]`, zero beyond the episode's
+///    end), `Z_t += S_t²` and `W_t += S_t` straight into the partial; `S_{t,p}` copied to
+///    `scores` as `[episode in chunk][p][t]` for the baseline correction, and
+///    `X_i = Σ_t S_t f_tᵀ` by one `d × T_i × q` product of the contiguous `run` and `fw`;
+/// 2. per block and time step, `Y_t += Σ_e S_t² f_tᵀ` by one product over the block's episodes
+///    (strided views of `squares` and `fw`).
+#[inline(always)]
+fn gb_keep_blocked<S: pulp::Simd, P, W>(
+    simd: S,
+    ctx: &Ctx<'_, P, W>,
+    s: &mut Scratch,
+    episodes: Range<usize>,
+    partial: &mut [f64],
+    contrib: &mut [f64],
+    scores: &mut [f64],
+) where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    let Dims { d, q, .. } = ctx.dims;
+    let dq = d * q;
+    let t_max = ctx.gamma_pow.len();
+    let block = d * (q + 1);
+    let per_block = gb_block(t_max, 2 * d + q);
+    let (blocks, rest) = partial.split_at_mut(t_max * block);
+    let (w_sums, x_sum) = rest.split_at_mut(t_max * d);
+    s.size(d, q);
+    let squares = sized(&mut s.lhs, per_block * t_max * d);
+    let fw = sized(&mut s.rhs, per_block * t_max * q);
+    let run = sized(&mut s.tmp, t_max * d);
+    let step_scores = sized(&mut s.step_scores, t_max * d);
+    for first in episodes.clone().step_by(per_block) {
+        let len = per_block.min(episodes.end - first);
+        for e in 0..len {
+            let k = first - episodes.start + e;
+            let ep = ctx.data.episode(first + e);
+            let steps = ep.len();
+            let g = &mut step_scores[..steps * d];
+            ctx.policy.score_steps(ep.states(), ep.actions(), g);
+            let sq_e = &mut squares[e * t_max * d..(e + 1) * t_max * d];
+            let fw_e = &mut fw[e * t_max * q..(e + 1) * t_max * q];
+            let gammas = &ctx.gamma_pow[..steps];
+            let running = &mut s.running[..d];
+            running.fill(0.0);
+            for (t, &w) in gammas.iter().enumerate() {
+                let at = t * d..(t + 1) * d;
+                let z_t = &mut blocks[t * block + dq..(t + 1) * block];
+                step_sums(
+                    simd,
+                    running,
+                    &g[at.clone()],
+                    &mut run[at.clone()],
+                    &mut sq_e[at.clone()],
+                    z_t,
+                    &mut w_sums[at],
+                );
+                let phi = step_rewards(ctx.rewards, &ep, t, &mut s.phi);
+                for (f, &r) in fw_e[t * q..(t + 1) * q].iter_mut().zip(phi) {
+                    *f = w * r;
+                }
+            }
+            sq_e[steps * d..].fill(0.0);
+            fw_e[steps * q..].fill(0.0);
+            for p in 0..d {
+                let kept = &mut scores[(k * d + p) * t_max..(k * d + p + 1) * t_max];
+                let (head, tail) = kept.split_at_mut(steps);
+                for (x, s_t) in head.iter_mut().zip(run.chunks_exact(d)) {
+                    *x = s_t[p];
+                }
+                tail.fill(0.0);
+            }
+            let c_i = &mut contrib[k * dq..(k + 1) * dq];
+            if steps == 0 {
+                c_i.fill(0.0);
+                continue;
+            }
+            matmul(
+                MatMut::from_row_major_slice_mut(c_i, d, q),
+                Accum::Replace,
+                MatRef::from_column_major_slice(&run[..steps * d], d, steps),
+                MatRef::from_row_major_slice(&fw_e[..steps * q], steps, q),
+                1.0,
+                Par::Seq,
+            );
+            for (x, &c) in x_sum.iter_mut().zip(&*c_i) {
+                *x += c;
+            }
+        }
+        for t in 0..t_max {
+            let u =
+                MatRef::from_column_major_slice_with_stride(&squares[t * d..], d, len, t_max * d);
+            let v = MatRef::from_column_major_slice_with_stride(&fw[t * q..], q, len, t_max * q);
+            let y_t =
+                MatMut::from_column_major_slice_mut(&mut blocks[t * block..t * block + dq], d, q);
+            matmul(y_t, Accum::Add, u, v.transpose(), 1.0, Par::Seq);
+        }
+    }
+}
+
+/// One step of [`gb_keep_blocked`], componentwise over slices of one length: `x += g`, then
+/// `s = x`, `s2 = x²`, `z += x²`, `w += x`. In explicit vectors (the compiler does not
+/// vectorize six unrelated slices by itself); the tail and pulp's scalar fallback do the same
+/// operations one value at a time.
+#[inline(always)]
+fn step_sums<S: pulp::Simd>(
+    simd: S,
+    x: &mut [f64],
+    g: &[f64],
+    s: &mut [f64],
+    s2: &mut [f64],
+    z: &mut [f64],
+    w: &mut [f64],
+) {
+    let (x_v, x_r) = S::as_mut_simd_f64s(x);
+    let (g_v, g_r) = S::as_simd_f64s(g);
+    let (s_v, s_r) = S::as_mut_simd_f64s(s);
+    let (s2_v, s2_r) = S::as_mut_simd_f64s(s2);
+    let (z_v, z_r) = S::as_mut_simd_f64s(z);
+    let (w_v, w_r) = S::as_mut_simd_f64s(w);
+    let vectors = x_v.iter_mut().zip(g_v).zip(s_v.iter_mut().zip(s2_v));
+    for (((x, &g), (s, s2)), (z, w)) in vectors.zip(z_v.iter_mut().zip(w_v)) {
+        let v = simd.add_f64s(*x, g);
+        let v2 = simd.mul_f64s(v, v);
+        (*x, *s, *s2) = (v, v, v2);
+        *z = simd.add_f64s(*z, v2);
+        *w = simd.add_f64s(*w, v);
+    }
+    let rest = x_r.iter_mut().zip(g_r).zip(s_r.iter_mut().zip(s2_r));
+    for (((x, &g), (s, s2)), (z, w)) in rest.zip(z_r.iter_mut().zip(w_r)) {
+        let v = *x + g;
+        (*x, *s, *s2) = (v, v, v * v);
+        *z += v * v;
+        *w += v;
+    }
+}
+
+/// Runs [`KeepBlocked`] under pulp's run-time dispatch.
+fn keep_blocked<P, W>(
+    ctx: &Ctx<'_, P, W>,
+    s: &mut Scratch,
+    episodes: Range<usize>,
+    partial: &mut [f64],
+    contrib: &mut [f64],
+    scores: &mut [f64],
+) where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    pulp::Arch::new().dispatch(KeepBlocked(ctx, s, episodes, partial, contrib, scores));
+}
+
+/// [`gb_keep_blocked`] for pulp's run-time dispatch, as [`KeepLanes`]: its loops have no
+/// multiply-add to fuse and no horizontal sums, and faer's products dispatch on their own, so
+/// the results are the same to the bit whichever instruction set runs.
+struct KeepBlocked<'k, 'c, P: ?Sized, W: ?Sized>(
+    &'k Ctx<'c, P, W>,
+    &'k mut Scratch,
+    Range<usize>,
+    &'k mut [f64],
+    &'k mut [f64],
+    &'k mut [f64],
+);
+
+impl<P, W> pulp::WithSimd for KeepBlocked<'_, '_, P, W>
+where
+    P: DifferentiablePolicy + ?Sized,
+    W: StepRewards + ?Sized,
+{
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let Self(ctx, s, episodes, partial, contrib, scores) = self;
+        gb_keep_blocked(simd, ctx, s, episodes, partial, contrib, scores);
     }
 }
 
@@ -1574,9 +1709,8 @@ where
     let dd = d * d;
     let (wv, t_max) = (q + 1, ctx.gamma_pow.len());
     let block = d * wv;
-    // Running scores of one chunk: `[p][episode in chunk][t]`, `p` strides of `stride_p`.
-    let stride_p = EPISODES_PER_CHUNK * t_max;
-    let kept = d * stride_p;
+    // Running scores of one chunk: `[episode in chunk][p][t]`.
+    let kept = EPISODES_PER_CHUNK * d * t_max;
     resized(b.contrib, n * dq);
     resized(b.per_episode, plan.n_chunks * kept);
     let partial_len = gb_partial_len::<true>(ctx.dims, t_max);
@@ -1634,10 +1768,11 @@ where
         |s, episodes, partial, contrib, scores| {
             let len = episodes.len();
             for p in 0..d {
-                let s_p = MatRef::from_row_major_slice(
-                    &scores[p * stride_p..p * stride_p + len * t_max],
+                let s_p = MatRef::from_row_major_slice_with_stride(
+                    &scores[p * t_max..],
                     len,
                     t_max,
+                    d * t_max,
                 );
                 let b_p = MatRef::from_row_major_slice(
                     &baseline[p * t_max * q..(p + 1) * t_max * q],
@@ -2030,6 +2165,36 @@ mod tests {
                     pulp::Scalar::new().vectorize(kernel);
                 }
                 assert!(partial.iter().all(|v| v.is_finite()) && partial.iter().any(|&v| v != 0.0));
+                [partial, contrib, scores]
+                    .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
+            assert!(run(true) == run(false));
+        });
+    }
+
+    /// GB's blocked `KEEP` kernel (`max(d, q) > 8`) dispatched and on pulp's scalar fallback
+    /// writes the same bits: the claim behind [`KeepBlocked`].
+    #[test]
+    fn keep_blocked_is_bit_identical_with_and_without_simd() {
+        let n = 70;
+        with_lqr_context(12, n, 5, |ctx| {
+            let dims = ctx.dims;
+            assert!(gb_lanes(dims).is_none());
+            let t_max = ctx.gamma_pow.len();
+            let run = |simd: bool| {
+                let mut s = Scratch::default();
+                let mut partial = vec![0.0; gb_partial_len::<true>(dims, t_max)];
+                let mut contrib = vec![0.0; n * dims.d * dims.q];
+                let mut scores = vec![0.0; dims.d * EPISODES_PER_CHUNK * t_max];
+                let kernel =
+                    KeepBlocked(ctx, &mut s, 0..n, &mut partial, &mut contrib, &mut scores);
+                if simd {
+                    pulp::Arch::new().dispatch(kernel);
+                } else {
+                    pulp::Scalar::new().vectorize(kernel);
+                }
+                assert!(partial.iter().all(|v| v.is_finite()) && partial.iter().any(|&v| v != 0.0));
+                assert!(contrib.iter().any(|&v| v != 0.0));
                 [partial, contrib, scores]
                     .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
             };

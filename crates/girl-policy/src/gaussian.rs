@@ -392,7 +392,8 @@ impl DifferentiablePolicy for GaussianPolicy {
     }
 
     // The diagonal fast path of `score` over all steps, the same operations in the same order
-    // (the same bits), in rows of a compile-time width up to 8 (no loop over the components);
+    // (the same bits), in rows of a compile-time width up to 8 (no loop over the components),
+    // of the run-time width above;
     // inlined so that it is compiled inside the estimators' dispatched SIMD kernels. The
     // general case stays out of line.
     #[inline(always)]
@@ -408,7 +409,7 @@ impl DifferentiablePolicy for GaussianPolicy {
                 6 => return diagonal_scores::<6>(k, w, states, actions, out),
                 7 => return diagonal_scores::<7>(k, w, states, actions, out),
                 8 => return diagonal_scores::<8>(k, w, states, actions, out),
-                _ => {}
+                n => return diagonal_scores_wide(&k[..n], &w[..n], states, actions, out),
             }
         }
         self.score_steps_general(states, actions, out);
@@ -442,9 +443,28 @@ fn diagonal_scores<const N: usize>(
     }
 }
 
+/// [`diagonal_scores`] for more than 8 components (`N = k.len()` at run time): the same
+/// operations in the same order, row by row.
+#[inline(always)]
+fn diagonal_scores_wide(k: &[f64], w: &[f64], states: &[f64], actions: &[f64], out: &mut [f64]) {
+    let n = k.len();
+    let w = &w[..n];
+    let rows = out
+        .chunks_exact_mut(n)
+        .zip(states.chunks_exact(n))
+        .zip(actions.chunks_exact(n));
+    for ((o, s), a) in rows {
+        // Equal lengths, so that the loop compiles without bounds checks, vectorized.
+        let (o, s, a) = (&mut o[..n], &s[..n], &a[..n]);
+        for j in 0..n {
+            o[j] = s[j] * w[j] * (a[j] - k[j] * s[j]);
+        }
+    }
+}
+
 impl GaussianPolicy {
-    /// [`DifferentiablePolicy::score_steps`] outside its fast path: per step, general or
-    /// diagonal with more than 8 components.
+    /// [`DifferentiablePolicy::score_steps`] outside its fast path: per step, for every mean
+    /// model but the diagonal one.
     #[inline(never)]
     fn score_steps_general(&self, states: &[f64], actions: &[f64], out: &mut [f64]) {
         crate::score_each_step(self, states, actions, out);
