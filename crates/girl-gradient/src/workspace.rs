@@ -16,6 +16,7 @@
 use std::ops::Range;
 
 use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 use girl_mdp::{Dataset, Episode};
 use girl_policy::DifferentiablePolicy;
@@ -154,8 +155,8 @@ fn sized(v: &mut Vec<f64>, len: usize) -> &mut [f64] {
     &mut v[..len]
 }
 
-/// Adds, for every reward column `r`, `Σ_i (c_i − m)_{·r} (c_i − m)_{·r}ᵀ` (d × d, column-major)
-/// to block `r` of `blocks`; `contrib` holds the per-episode `c_i` (row-major d × q, one after
+/// Adds, for every reward column `r`, the lower triangle of `Σ_i (c_i − m)_{·r} (c_i − m)_{·r}ᵀ`
+/// (d × d, column-major; the strict upper triangle is left as it is) to block `r` of `blocks`; `contrib` holds the per-episode `c_i` (row-major d × q, one after
 /// another) and `m` the centre. The centred rows are transposed per episode, `[r][p]`, into
 /// `tmp`, so that column `r` is `d` consecutive values for one matrix product per column.
 fn add_centred_column_products(
@@ -180,7 +181,18 @@ fn add_centred_column_products(
     for (r, block) in blocks.chunks_exact_mut(d * d).enumerate() {
         let a_r = a.subcols(r * d, d);
         let dst = MatMut::from_column_major_slice_mut(block, d, d);
-        matmul(dst, Accum::Add, a_r.transpose(), a_r, 1.0, Par::Seq);
+        // The lower triangle only (half the products): the callers read nothing else.
+        triangular::matmul(
+            dst,
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            a_r.transpose(),
+            BlockStructure::Rectangular,
+            a_r,
+            BlockStructure::Rectangular,
+            1.0,
+            Par::Seq,
+        );
     }
 }
 
