@@ -1,6 +1,6 @@
 use std::borrow::Cow;
 
-use crate::{Field, MdpError, Result};
+use crate::{FeatureSummary, Field, MdpError, Result};
 
 /// A set of episodes stored column-wise.
 ///
@@ -29,6 +29,8 @@ pub struct Dataset<'a> {
     features: Cow<'a, [f64]>,
     offsets: Vec<usize>,
     terminal: Vec<bool>,
+    /// Computed from `features` when the dataset is built.
+    feature_summary: FeatureSummary,
 }
 
 /// A borrowed view of one episode of a [`Dataset`].
@@ -204,6 +206,7 @@ impl<'a> Dataset<'a> {
             features: Cow::Owned(self.features.into_owned()),
             offsets: self.offsets,
             terminal: self.terminal,
+            feature_summary: self.feature_summary,
         }
     }
 
@@ -270,7 +273,12 @@ impl<'a> Dataset<'a> {
         }
         check_finite(Field::State, &states, state_dim, &offsets)?;
         check_finite(Field::Action, &actions, action_dim, &offsets)?;
-        check_finite(Field::Feature, &features, feature_dim, &offsets)?;
+        // The features' finiteness check is their summary's pass: a non-finite entry makes a
+        // sum non-finite, and only then are they scanned for it.
+        let feature_summary = FeatureSummary::of(&features, feature_dim);
+        if !feature_summary.sums_are_finite() {
+            check_finite(Field::Feature, &features, feature_dim, &offsets)?;
+        }
         Ok(Self {
             state_dim,
             action_dim,
@@ -280,6 +288,7 @@ impl<'a> Dataset<'a> {
             features,
             offsets,
             terminal,
+            feature_summary,
         })
     }
 
@@ -352,6 +361,12 @@ impl<'a> Dataset<'a> {
         &self.features
     }
 
+    /// Per-feature `max |φ_r|`, spread around the first step and `Σ φ_r²` over all steps,
+    /// computed when the dataset was built ([`FeatureSummary`]).
+    pub fn feature_summary(&self) -> &FeatureSummary {
+        &self.feature_summary
+    }
+
     /// Episode `i` (panics if `i >= n_episodes()`, like slice indexing).
     #[inline]
     pub fn episode(&self, i: usize) -> Episode<'_> {
@@ -394,6 +409,10 @@ impl<'a> Dataset<'a> {
             features: self.features[..steps * self.feature_dim].to_vec().into(),
             offsets: self.offsets[..=n].to_vec(),
             terminal: self.terminal[..n].to_vec(),
+            feature_summary: FeatureSummary::of(
+                &self.features[..steps * self.feature_dim],
+                self.feature_dim,
+            ),
         })
     }
 

@@ -43,6 +43,7 @@ mod error;
 pub mod formats;
 mod param;
 pub mod rng;
+mod summary;
 
 pub use dataset::{Dataset, DatasetBuilder, Episode};
 pub use env::{
@@ -50,6 +51,7 @@ pub use env::{
 };
 pub use error::{Field, MdpError};
 pub use param::{DEFAULT_MAX_BYTES, Discount, InvalidParameter, SizeLimit, TooLarge, format_bytes};
+pub use summary::FeatureSummary;
 
 /// Result alias for this crate.
 pub type Result<T, E = MdpError> = std::result::Result<T, E>;

@@ -299,36 +299,11 @@ pub fn preprocess_dataset(
     let constant_test =
         lengths.iter().all(|&l| l == lengths[0]) && dataset.terminal().iter().all(|&t| !t);
 
-    // Per-feature max |φ|, spread around the first step and sum of squares, in one pass over
-    // blocks of STAT_ROWS rows: each block is one flat run of `STAT_ROWS·q` values with as
-    // many accumulators (the compiler vectorizes it; row by row, `q` values at a time, it
-    // does not), folded per feature at the end. The maxima are exact whatever the order; the
-    // sums of squares (only a scale for the Gram test below) are summed in STAT_ROWS
-    // interleaved parts.
+    // Per-feature max |φ|, spread around the first step and sum of squares: computed when
+    // the dataset was built, in the pass that checked the features for finiteness.
+    let summary = dataset.feature_summary();
+    let (max_abs, spread, sumsq) = (summary.max_abs(), summary.spread(), summary.sum_sq());
     let first = &feats[..q];
-    let width = q * STAT_ROWS;
-    let first_tiled: Vec<f64> = first.iter().cycle().take(width).copied().collect();
-    let mut acc_max = vec![0.0f64; width];
-    let mut acc_spread = vec![0.0f64; width];
-    let mut acc_sumsq = vec![0.0f64; width];
-    pulp::Arch::new().dispatch(FeatureStats {
-        feats,
-        first_tiled: &first_tiled,
-        acc_max: &mut acc_max,
-        acc_spread: &mut acc_spread,
-        acc_sumsq: &mut acc_sumsq,
-    });
-    let mut max_abs = vec![0.0f64; q];
-    let mut spread = vec![0.0f64; q];
-    let mut sumsq = vec![0.0f64; q];
-    for k in 0..STAT_ROWS {
-        for r in 0..q {
-            let j = k * q + r;
-            max_abs[r] = max_abs[r].max(acc_max[j]);
-            spread[r] = spread[r].max(acc_spread[j]);
-            sumsq[r] += acc_sumsq[j];
-        }
-    }
 
     let mut dropped = Vec::new();
     let mut kept_idx: Vec<usize> = Vec::new();
@@ -386,7 +361,7 @@ pub fn preprocess_dataset(
         (0..q * q).map(|k| gm[(k / q, k % q)]).collect() // row-major
     };
     if lead < n {
-        let inv_norm = unit_scale(&sumsq);
+        let inv_norm = unit_scale(sumsq);
         if gram_is_safely_regular(&gram_of(lead), q, &kept_idx, &inv_norm, lead) {
             return FeatureSelection::from_drops(q, dropped);
         }
@@ -437,58 +412,6 @@ pub fn preprocess_dataset(
         }
     }
     FeatureSelection::from_drops(q, dropped)
-}
-
-/// Rows per block of the per-feature statistics' pass in [`preprocess_dataset`].
-const STAT_ROWS: usize = 8;
-
-/// The per-feature statistics' pass of [`preprocess_dataset`] for pulp's run-time dispatch (the
-/// SIMD dispatch faer uses): compiled for the widest instruction set the CPU has (AVX2 where
-/// available, else the default x86-64 target). Every lane does the same comparisons and the
-/// same additions in the same order either way, so the results are the same bits.
-struct FeatureStats<'a> {
-    /// The step-major features (`STAT_ROWS·q` values per block).
-    feats: &'a [f64],
-    /// The first step's features, repeated `STAT_ROWS` times.
-    first_tiled: &'a [f64],
-    /// Per lane: `max |φ|`, `max |φ − φ(0)|`, `Σ φ²`.
-    acc_max: &'a mut [f64],
-    acc_spread: &'a mut [f64],
-    acc_sumsq: &'a mut [f64],
-}
-
-impl pulp::WithSimd for FeatureStats<'_> {
-    type Output = ();
-
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(mut self, _: S) {
-        let width = self.first_tiled.len();
-        let mut blocks = self.feats.chunks_exact(width);
-        for block in &mut blocks {
-            self.add_block(block);
-        }
-        self.add_block(blocks.remainder());
-    }
-}
-
-impl FeatureStats<'_> {
-    #[inline(always)]
-    fn add_block(&mut self, block: &[f64]) {
-        let lanes = self
-            .acc_max
-            .iter_mut()
-            .zip(self.acc_spread.iter_mut())
-            .zip(self.acc_sumsq.iter_mut())
-            .zip(block.iter().zip(self.first_tiled));
-        for (((m, sp), ss), (&v, &f0)) in lanes {
-            // `max` keeps `m` for a NaN `x` (`m` is never NaN). Not `if x > m { m = x }`, which
-            // the compiler turns into a masked store, slow on AMD CPUs.
-            let (a, dv) = (v.abs(), (v - f0).abs());
-            *m = m.max(a);
-            *sp = sp.max(dv);
-            *ss += v * v;
-        }
-    }
 }
 
 /// Smallest eigenvalue of the unit-diagonal Gram matrix above which the QR is skipped. Its
@@ -647,51 +570,6 @@ pub(crate) fn check_jacobian(d: MatRef<'_, f64>) -> Result<()> {
 mod tests {
     use super::*;
     use faer::Mat;
-
-    #[test]
-    fn feature_stats_give_the_same_bits_dispatched_and_on_the_default_target() {
-        use pulp::Simd;
-        for q in [1, 3, 5, 20] {
-            // 1003 rows: whole blocks and a remainder; signs, zeros and 600 orders of magnitude.
-            let feats: Vec<f64> = (0..1003 * q)
-                .map(|k| {
-                    let x = ((k as f64) * 0.618).sin();
-                    match k % 7 {
-                        0 => -0.0,
-                        1 => x * 1e-300,
-                        2 => x * 1e300,
-                        _ => x,
-                    }
-                })
-                .collect();
-            let first_tiled: Vec<f64> = feats[..q]
-                .iter()
-                .cycle()
-                .take(q * STAT_ROWS)
-                .copied()
-                .collect();
-            let run = |dispatched: bool| {
-                let width = q * STAT_ROWS;
-                let (mut m, mut sp, mut ss) =
-                    (vec![0.0; width], vec![0.0; width], vec![0.0; width]);
-                let stats = FeatureStats {
-                    feats: &feats,
-                    first_tiled: &first_tiled,
-                    acc_max: &mut m,
-                    acc_spread: &mut sp,
-                    acc_sumsq: &mut ss,
-                };
-                if dispatched {
-                    pulp::Arch::new().dispatch(stats);
-                } else {
-                    pulp::Scalar::new().vectorize(stats);
-                }
-                let bits = |v: Vec<f64>| v.into_iter().map(f64::to_bits).collect::<Vec<_>>();
-                (bits(m), bits(sp), bits(ss))
-            };
-            assert_eq!(run(true), run(false), "q = {q}");
-        }
-    }
 
     fn ds(
         features: Vec<f64>,
