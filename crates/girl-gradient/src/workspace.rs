@@ -67,7 +67,7 @@ pub struct Workspace {
     /// [`Workspace::estimate`] only.
     contrib: Vec<f64>,
     /// Per-episode data of the traversal: `[S⁽ⁱ⁾ ; R_i]` (RB), `[ψ_i ; R_i]` (eNAC), the running
-    /// scores `S_{t,p}` chunk by chunk as `[episode][p][t]` (GB), [`Workspace::estimate`] only.
+    /// scores `S_{t,p}` chunk by chunk ([`kept_strides`], GB), [`Workspace::estimate`] only.
     per_episode: Vec<f64>,
     /// Baselines of RB (`d × q`, row-major) and GB (`[p][t][r]`) for the contributions; the
     /// mean of the contributions in the statistics.
@@ -1089,7 +1089,7 @@ fn gb_partial_len<const KEEP: bool>(dims: Dims, t_max: usize) -> usize {
 ///   (`X_t = Σ_i S_t ⊗ γᵗφ_t`, `Y_t = Σ_i S_t² ⊗ γᵗφ_t`, componentwise squares) and
 ///   `[W_t ; Z_t]` in the last (`W_t = Σ_i S_t`, `Z_t = Σ_i S_t²`).
 /// - `KEEP`: block `t` is `[Y_t | Z_t]` (`d × (q+1)`). The running scores go to `scores` as
-///   `[episode in chunk][p][t]` (rows of `T_max`, zero beyond an
+///   rows of `T_max` laid out as [`kept_strides`] says (zero beyond an
 ///   episode's end), `W_t` to the `T_max × d` values after the blocks, each episode's
 ///   `X_i = Σ_t S_t (γᵗφ_t)ᵀ` to `contrib[i]` (row-major `d × q`) and `Σ_i X_i` to the last
 ///   `d·q` values of `partial`.
@@ -1196,6 +1196,19 @@ fn gb_traverse<const KEEP: bool, P, W>(
 fn gb_lanes(dims: Dims) -> Option<usize> {
     let widest = dims.d.max(dims.q);
     (widest <= 8).then(|| widest.div_ceil(2).max(1) * 2)
+}
+
+/// Where GB's `KEEP` kernels put the running scores `S_{t,p}` of one chunk, in rows of
+/// `T_max` (zero beyond an episode's end): row `(p, episode k)` at
+/// `p · p_stride + k · row_stride`, returned as `(p_stride, row_stride)`. Up to 8 lanes
+/// `[p][episode][t]`; above, `[episode][p][t]`, so that each episode's `d` rows are written
+/// as one contiguous run rather than `d` runs `EPISODES_PER_CHUNK · T_max` values apart.
+fn kept_strides(dims: Dims, t_max: usize) -> (usize, usize) {
+    if gb_lanes(dims).is_some() {
+        (EPISODES_PER_CHUNK * t_max, t_max)
+    } else {
+        (t_max, dims.d * t_max)
+    }
 }
 
 /// `factor · v` in `L` lanes, zero beyond `v`'s length (`v.len() ≤ L`). Element by element,
@@ -1346,7 +1359,7 @@ where
 /// 1. the score pass: the episode's scores `g_t` by one
 ///    [`score_steps`](DifferentiablePolicy::score_steps) call, then `S_t` (running sums of
 ///    the scores) and `f_t = γᵗφ_t` into `run` and `fw`
-///    (lanes beyond `d` or `q` are 0), then `S_{t,p}` copied to `scores` as `[episode][p][t]`
+///    (lanes beyond `d` or `q` are 0), then `S_{t,p}` copied to `scores` as `[p][episode][t]`
 ///    (zero beyond the episode's end) for the baseline correction;
 /// 2. the per-time-step sums, rows `[Y_t,r (q) ; Z_t ; W_t]` of `L` lanes (components `p`);
 /// 3. `X_i = Σ_t S_t f_tᵀ` in register blocks of `R` components `p` (`R` divides `L`, so a
@@ -1412,8 +1425,10 @@ fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
             *fw_t = lanes::<L>(phi, w);
         }
         let (run, fw) = (&run_buf[..steps], &fw_buf[..steps]);
+        let (p_stride, row_stride) = kept_strides(ctx.dims, t_max);
         for p in 0..d {
-            let kept = &mut scores[(k * d + p) * t_max..(k * d + p + 1) * t_max];
+            let at = p * p_stride + k * row_stride;
+            let kept = &mut scores[at..at + t_max];
             let (head, tail) = kept.split_at_mut(steps);
             for (x, s_t) in head.iter_mut().zip(run) {
                 *x = s_t[p];
@@ -1721,8 +1736,9 @@ where
     let dd = d * d;
     let (wv, t_max) = (q + 1, ctx.gamma_pow.len());
     let block = d * wv;
-    // Running scores of one chunk: `[episode in chunk][p][t]`.
+    // Running scores of one chunk, rows of `T_max` ([`kept_strides`]).
     let kept = EPISODES_PER_CHUNK * d * t_max;
+    let (p_stride, row_stride) = kept_strides(ctx.dims, t_max);
     resized(b.contrib, n * dq);
     resized(b.per_episode, plan.n_chunks * kept);
     let partial_len = gb_partial_len::<true>(ctx.dims, t_max);
@@ -1781,10 +1797,10 @@ where
             let len = episodes.len();
             for p in 0..d {
                 let s_p = MatRef::from_row_major_slice_with_stride(
-                    &scores[p * t_max..],
+                    &scores[p * p_stride..],
                     len,
                     t_max,
-                    d * t_max,
+                    row_stride,
                 );
                 let b_p = MatRef::from_row_major_slice(
                     &baseline[p * t_max * q..(p + 1) * t_max * q],
