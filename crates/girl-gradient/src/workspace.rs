@@ -1510,6 +1510,7 @@ fn gb_keep_blocked<S: pulp::Simd, P, W>(
     let t_max = ctx.gamma_pow.len();
     let block = d * (q + 1);
     let per_block = gb_block(t_max, 2 * d + q);
+    let (p_stride, row_stride) = kept_strides(ctx.dims, t_max);
     let (blocks, rest) = partial.split_at_mut(t_max * block);
     let (w_sums, x_sum) = rest.split_at_mut(t_max * d);
     s.size(d, q);
@@ -1550,7 +1551,8 @@ fn gb_keep_blocked<S: pulp::Simd, P, W>(
             sq_e[steps * d..].fill(0.0);
             fw_e[steps * q..].fill(0.0);
             for p in 0..d {
-                let kept = &mut scores[(k * d + p) * t_max..(k * d + p + 1) * t_max];
+                let at = p * p_stride + k * row_stride;
+                let kept = &mut scores[at..at + t_max];
                 let (head, tail) = kept.split_at_mut(steps);
                 for (x, s_t) in head.iter_mut().zip(run.chunks_exact(d)) {
                     *x = s_t[p];
