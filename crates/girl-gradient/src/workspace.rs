@@ -1211,6 +1211,29 @@ fn kept_strides(dims: Dims, t_max: usize) -> (usize, usize) {
     }
 }
 
+/// The running scores of episode `k` of the chunk (`rows`, one `S_t` per step, `d` components
+/// or more) into `scores`, in rows of `T_max` where [`kept_strides`] puts them, zero beyond
+/// the episode's end.
+#[inline(always)]
+fn keep_running_scores<'r>(
+    scores: &mut [f64],
+    (p_stride, row_stride): (usize, usize),
+    k: usize,
+    t_max: usize,
+    d: usize,
+    rows: impl ExactSizeIterator<Item = &'r [f64]> + Clone,
+) {
+    let steps = rows.len();
+    for p in 0..d {
+        let at = p * p_stride + k * row_stride;
+        let (head, tail) = scores[at..at + t_max].split_at_mut(steps);
+        for (x, s_t) in head.iter_mut().zip(rows.clone()) {
+            *x = s_t[p];
+        }
+        tail.fill(0.0);
+    }
+}
+
 /// `factor · v` in `L` lanes, zero beyond `v`'s length (`v.len() ≤ L`). Element by element,
 /// never a `memcpy` (what a plain copy loop becomes): a vector load right after the copy's
 /// narrower stores would stall on store forwarding.
@@ -1386,6 +1409,7 @@ fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
     };
     let dq = d * q;
     let t_max = ctx.gamma_pow.len();
+    let strides = kept_strides(ctx.dims, t_max);
     let rows = q + 2;
     let n_episodes = episodes.len();
     s.size(d, q);
@@ -1425,16 +1449,7 @@ fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
             *fw_t = lanes::<L>(phi, w);
         }
         let (run, fw) = (&run_buf[..steps], &fw_buf[..steps]);
-        let (p_stride, row_stride) = kept_strides(ctx.dims, t_max);
-        for p in 0..d {
-            let at = p * p_stride + k * row_stride;
-            let kept = &mut scores[at..at + t_max];
-            let (head, tail) = kept.split_at_mut(steps);
-            for (x, s_t) in head.iter_mut().zip(run) {
-                *x = s_t[p];
-            }
-            tail.fill(0.0);
-        }
+        keep_running_scores(scores, strides, k, t_max, d, run.iter().map(|s_t| &s_t[..]));
         for ((at, s_t), f) in acc.chunks_exact_mut(rows).zip(run).zip(fw) {
             let s_t = *s_t;
             let sq: [f64; L] = std::array::from_fn(|l| s_t[l] * s_t[l]);
@@ -1510,7 +1525,7 @@ fn gb_keep_blocked<S: pulp::Simd, P, W>(
     let t_max = ctx.gamma_pow.len();
     let block = d * (q + 1);
     let per_block = gb_block(t_max, 2 * d + q);
-    let (p_stride, row_stride) = kept_strides(ctx.dims, t_max);
+    let strides = kept_strides(ctx.dims, t_max);
     let (blocks, rest) = partial.split_at_mut(t_max * block);
     let (w_sums, x_sum) = rest.split_at_mut(t_max * d);
     s.size(d, q);
@@ -1550,15 +1565,8 @@ fn gb_keep_blocked<S: pulp::Simd, P, W>(
             }
             sq_e[steps * d..].fill(0.0);
             fw_e[steps * q..].fill(0.0);
-            for p in 0..d {
-                let at = p * p_stride + k * row_stride;
-                let kept = &mut scores[at..at + t_max];
-                let (head, tail) = kept.split_at_mut(steps);
-                for (x, s_t) in head.iter_mut().zip(run.chunks_exact(d)) {
-                    *x = s_t[p];
-                }
-                tail.fill(0.0);
-            }
+            let rows = run[..steps * d].chunks_exact(d.max(1));
+            keep_running_scores(scores, strides, k, t_max, d, rows);
             let c_i = &mut contrib[k * dq..(k + 1) * dq];
             if steps == 0 {
                 c_i.fill(0.0);

@@ -617,6 +617,41 @@ mod tests {
 
     /// The blocked scan finds the first non-finite value anywhere: in the first block, past a
     /// block boundary, in the last partial block; a borrowed dataset reports the same error.
+    /// The features' finiteness check is their summary's pass: an infinity anywhere (here in
+    /// the first step, the reference of the spread) is found and named, and finite features
+    /// whose squares overflow the sum (|φ| = 1e200) are accepted.
+    #[test]
+    fn feature_check_by_summary_finds_infinities_and_accepts_overflowing_squares() {
+        let build = |features: Vec<f64>| {
+            Dataset::new(
+                1,
+                1,
+                2,
+                vec![0.0; 3],
+                vec![0.0; 3],
+                features,
+                vec![0, 3],
+                vec![false],
+            )
+        };
+        match build(vec![f64::NEG_INFINITY, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap_err() {
+            MdpError::NonFinite {
+                field: Field::Feature,
+                episode: 0,
+                step: 0,
+                component: 0,
+                value,
+            } => assert_eq!(value, f64::NEG_INFINITY),
+            other => panic!("unexpected {other:?}"),
+        }
+        let data = build(vec![1e200, 1.0, -1e200, 2.0, 3e200, 3.0]).unwrap();
+        let summary = data.feature_summary();
+        assert_eq!(summary.max_abs(), &[3e200, 3.0]);
+        assert_eq!(summary.spread(), &[2e200, 2.0]);
+        assert_eq!(summary.sum_sq()[0], f64::INFINITY);
+        assert_eq!(summary.sum_sq()[1], 14.0);
+    }
+
     #[test]
     fn non_finite_values_are_found_past_block_boundaries() {
         let total = 3000; // three blocks of 1024 values and a partial one at dim 1

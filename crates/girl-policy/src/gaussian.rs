@@ -384,7 +384,7 @@ impl DifferentiablePolicy for GaussianPolicy {
                 .zip(action)
                 .zip(self.theta.iter().zip(p))
             {
-                *o = s * w * (a - k * s);
+                *o = diagonal_score(s, a, k, w);
             }
             return;
         }
@@ -392,10 +392,9 @@ impl DifferentiablePolicy for GaussianPolicy {
     }
 
     // The diagonal fast path of `score` over all steps, the same operations in the same order
-    // (the same bits), in rows of a compile-time width up to 8 (no loop over the components),
-    // of the run-time width above;
-    // inlined so that it is compiled inside the estimators' dispatched SIMD kernels. The
-    // general case stays out of line.
+    // (the same bits), in rows of a compile-time width up to 8 (no loop over the components)
+    // and of the run-time width above; inlined so that it is compiled inside the estimators'
+    // dispatched SIMD kernels. The general case stays out of line.
     #[inline(always)]
     fn score_steps(&self, states: &[f64], actions: &[f64], out: &mut [f64]) {
         if let (MeanModel::Diagonal { dim }, Some(p)) = (&self.mean, &self.diag_precision) {
@@ -414,6 +413,14 @@ impl DifferentiablePolicy for GaussianPolicy {
         }
         self.score_steps_general(states, actions, out);
     }
+}
+
+/// The diagonal model's score component `s·w·(a − k·s)` (state `s`, action `a`, gain `k`,
+/// precision `w`), in the one order of operations that [`GaussianPolicy::score`] and both
+/// batched paths share, so that they agree to the bit.
+#[inline(always)]
+fn diagonal_score(s: f64, a: f64, k: f64, w: f64) -> f64 {
+    s * w * (a - k * s)
 }
 
 /// `g_{t,p} = s_{t,p} w_p (a_{t,p} − k_p s_{t,p})` for the rows `t` of `out` (`T × N`,
@@ -438,7 +445,7 @@ fn diagonal_scores<const N: usize>(
     let (a_rows, _) = actions[..len].as_chunks::<N>();
     for ((o, s), a) in rows.iter_mut().zip(s_rows).zip(a_rows) {
         for j in 0..N {
-            o[j] = s[j] * w[j] * (a[j] - k[j] * s[j]);
+            o[j] = diagonal_score(s[j], a[j], k[j], w[j]);
         }
     }
 }
@@ -457,7 +464,7 @@ fn diagonal_scores_wide(k: &[f64], w: &[f64], states: &[f64], actions: &[f64], o
         // Equal lengths, so that the loop compiles without bounds checks, vectorized.
         let (o, s, a) = (&mut o[..n], &s[..n], &a[..n]);
         for j in 0..n {
-            o[j] = s[j] * w[j] * (a[j] - k[j] * s[j]);
+            o[j] = diagonal_score(s[j], a[j], k[j], w[j]);
         }
     }
 }
@@ -664,7 +671,8 @@ mod tests {
         #![proptest_config(ProptestConfig { cases: 96, rng_seed: proptest::test_runner::RngSeed::Fixed(13), ..ProptestConfig::default() })]
 
         /// Every mean model and covariance kind: the diagonal fast path for 1..=8 components
-        /// (compile-time widths), 9 (per step), full covariances, linear and feature means.
+        /// (compile-time widths) and 9 (run-time width), full covariances, linear and feature
+        /// means.
         #[test]
         fn score_steps_is_score_at_every_step(
             model in 0usize..6,
