@@ -22,6 +22,8 @@ use girl_mdp::{Dataset, Episode};
 use girl_policy::DifferentiablePolicy;
 use rayon::prelude::*;
 
+use crate::buffer::HugeBuffer;
+
 use crate::enac::{ENAC_RELATIVE_TOLERANCE, EnacSolver};
 use crate::{
     CovarianceEstimator, EstimateOptions, EstimateWithCovariance, Estimator, GradientError,
@@ -49,8 +51,10 @@ const CHUNK_VALUES: usize = 32_768;
 /// sums for R, RB, G, `O(T_max·d·q)` for GB's per-time-step baselines, `O((d+1)² + (d+1)·q)`
 /// for eNAC; a block of buffered per-step vectors (about 256 KiB) for G and GB; and in
 /// [`Workspace::estimate`] the per-episode contributions (`O(N·d·q)`) and, for GB, the running
-/// scores of the traversal (`O(N·T_max·d)`). Nothing is allocated per step or per episode; when
-/// the chunks run in parallel, each rayon task allocates its own per-step buffers once.
+/// scores of the traversal (`O(N·T_max·d)`); from 1 MiB on Linux these are mapped on transparent
+/// huge pages (one page fault per 2 MiB on first touch). Nothing is allocated per step or per
+/// episode; when the chunks run in parallel, each rayon worker keeps its own per-step buffers
+/// between calls.
 #[derive(Default)]
 pub struct Workspace {
     /// `γᵗ`, `t < T_max`.
@@ -58,17 +62,17 @@ pub struct Workspace {
     /// Per-step buffers of the calling thread.
     scratch: Scratch,
     /// Partial sums, one slot per chunk.
-    partials: Vec<f64>,
+    partials: HugeBuffer,
     /// The partial sums added in chunk order.
     totals: Vec<f64>,
     /// The `d × q` estimate (row-major `p·q + r`) after a fast-path kernel.
     acc: Vec<f64>,
     /// Per-episode contributions `c_i` (`N × d × q`, each row-major: index `p·q + r`),
     /// [`Workspace::estimate`] only.
-    contrib: Vec<f64>,
+    contrib: HugeBuffer,
     /// Per-episode data of the traversal: `[S⁽ⁱ⁾ ; R_i]` (RB), `[ψ_i ; R_i]` (eNAC), the running
     /// scores `S_{t,p}` chunk by chunk ([`kept_strides`], GB), [`Workspace::estimate`] only.
-    per_episode: Vec<f64>,
+    per_episode: HugeBuffer,
     /// Baselines of RB (`d × q`, row-major) and GB (`[p][t][r]`) for the contributions; the
     /// mean of the contributions in the statistics.
     baseline: Vec<f64>,
@@ -109,6 +113,32 @@ pub(crate) fn with_cached<R>(f: impl FnOnce(&mut Workspace) -> R) -> R {
     }
 }
 
+thread_local! {
+    static WORKER_SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+/// Runs `f` with this thread's cached per-step buffers (a rayon worker's, for the parallel
+/// chunks): kept between calls like [`with_cached`]'s workspace, so that a call on rayon does not
+/// allocate (and fault in) a fresh set per task. A fresh set when the cache is in use further up
+/// this thread's stack or gone (thread teardown); results never depend on which.
+fn with_worker_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
+    let mut f = Some(f);
+    let cached = WORKER_SCRATCH.try_with(|cell| {
+        let mut s = cell.try_borrow_mut().ok()?;
+        let f = f.take()?;
+        let out = f(&mut s);
+        if s.retained_values() > CACHED_WORKSPACE_MAX_VALUES {
+            *s = Scratch::default();
+        }
+        Some(out)
+    });
+    match (cached, f) {
+        (Ok(Some(out)), _) => out,
+        (_, Some(f)) => f(&mut Scratch::default()),
+        (_, None) => unreachable!("`f` ran and returned its value"),
+    }
+}
+
 /// Per-step buffers, one set per thread.
 #[derive(Default)]
 struct Scratch {
@@ -131,6 +161,21 @@ struct Scratch {
 }
 
 impl Scratch {
+    /// Values held by the buffers (their capacities).
+    fn retained_values(&self) -> usize {
+        let v = [
+            &self.score,
+            &self.step_scores,
+            &self.running,
+            &self.phi,
+            &self.ret,
+            &self.lhs,
+            &self.rhs,
+            &self.tmp,
+        ];
+        v.iter().map(|v| v.capacity()).sum()
+    }
+
     fn size(&mut self, d: usize, q: usize) {
         zeroed(&mut self.score, d);
         zeroed(&mut self.phi, q);
@@ -332,7 +377,7 @@ struct Job<'a> {
 fn run_chunks<F>(
     plan: Plan,
     scratch: &mut Scratch,
-    partials: &mut Vec<f64>,
+    partials: &mut HugeBuffer,
     partial_len: usize,
     (first, first_len): (&mut [f64], usize),
     (second, second_len): (&mut [f64], usize),
@@ -340,7 +385,7 @@ fn run_chunks<F>(
 ) where
     F: Fn(&mut Scratch, Range<usize>, &mut [f64], &mut [f64], &mut [f64]) + Sync,
 {
-    zeroed(partials, plan.n_chunks * partial_len);
+    partials.zeroed(plan.n_chunks * partial_len);
     let mut jobs: Vec<Job<'_>> = pieces(partials, partial_len, plan.n_chunks)
         .into_iter()
         .zip(pieces(first, first_len, plan.n_chunks))
@@ -364,7 +409,7 @@ fn run_chunks<F>(
     };
     if plan.parallel {
         jobs.par_iter_mut()
-            .for_each_init(Scratch::default, |s, job| run(s, job));
+            .for_each(|job| with_worker_scratch(|s| run(s, job)));
     } else {
         for job in &mut jobs {
             run(scratch, job);
@@ -472,11 +517,11 @@ where
 /// The per-call buffers the kernels write, borrowed from a [`Workspace`] field by field.
 struct Buffers<'w> {
     scratch: &'w mut Scratch,
-    partials: &'w mut Vec<f64>,
+    partials: &'w mut HugeBuffer,
     totals: &'w mut Vec<f64>,
     acc: &'w mut Vec<f64>,
-    contrib: &'w mut Vec<f64>,
-    per_episode: &'w mut Vec<f64>,
+    contrib: &'w mut HugeBuffer,
+    per_episode: &'w mut HugeBuffer,
     baseline: &'w mut Vec<f64>,
     enac: &'w mut EnacSolver,
 }
@@ -531,26 +576,11 @@ impl Workspace {
 
     /// Values held by the buffers (their capacities), for [`with_cached`]'s limit.
     fn retained_values(&self) -> usize {
-        let s = &self.scratch;
-        [
-            &self.gamma_pow,
-            &self.partials,
-            &self.totals,
-            &self.acc,
-            &self.contrib,
-            &self.per_episode,
-            &self.baseline,
-            &s.score,
-            &s.running,
-            &s.phi,
-            &s.ret,
-            &s.lhs,
-            &s.rhs,
-            &s.tmp,
-        ]
-        .iter()
-        .map(|v| v.capacity())
-        .sum()
+        let huge = [&self.partials, &self.contrib, &self.per_episode];
+        let own = [&self.gamma_pow, &self.totals, &self.acc, &self.baseline];
+        huge.iter().map(|b| b.capacity()).sum::<usize>()
+            + own.iter().map(|v| v.capacity()).sum::<usize>()
+            + self.scratch.retained_values()
     }
 
     fn prepare(&mut self, data: &Dataset, gamma: f64) {
@@ -793,7 +823,7 @@ where
 
 /// `contrib` (`[i][p][r]`, C order) as [`GradientSamples`].
 fn samples_of(b: &Buffers<'_>, dims: Dims) -> Result<GradientSamples> {
-    GradientSamples::from_ndq(dims.n, dims.d, dims.q, b.contrib.clone())
+    GradientSamples::from_ndq(dims.n, dims.d, dims.q, b.contrib.to_vec())
 }
 
 /// R fast path: chunk partials `Σ_i S⁽ⁱ⁾ R_iᵀ` (row-major), then `acc = Σ / N`.
@@ -832,7 +862,7 @@ where
 {
     let Dims { n, d, q } = ctx.dims;
     let dq = d * q;
-    resized(b.contrib, n * dq);
+    b.contrib.resize(n * dq);
     run_chunks(
         plan,
         b.scratch,
@@ -867,7 +897,7 @@ where
     let dq = d * q;
     let len = 2 * dq + 2 * d;
     let kept = if store { d + q } else { 0 };
-    resized(b.per_episode, n * kept);
+    b.per_episode.resize(n * kept);
     run_chunks(
         plan,
         b.scratch,
@@ -928,7 +958,7 @@ where
         }
         return ensure_finite(ctx, &[b.acc]);
     }
-    resized(b.contrib, n * dq);
+    b.contrib.resize(n * dq);
     let baseline = &*b.baseline;
     run_chunks(
         plan,
@@ -1022,7 +1052,7 @@ where
     let Dims { n, d, q } = ctx.dims;
     let dq = d * q;
     let t_max = ctx.gamma_pow.len();
-    resized(b.contrib, n * dq);
+    b.contrib.resize(n * dq);
     run_chunks(
         plan,
         b.scratch,
@@ -1749,8 +1779,8 @@ where
     // Running scores of one chunk, rows of `T_max` ([`kept_strides`]).
     let kept = EPISODES_PER_CHUNK * d * t_max;
     let (p_stride, row_stride) = kept_strides(ctx.dims, t_max);
-    resized(b.contrib, n * dq);
-    resized(b.per_episode, plan.n_chunks * kept);
+    b.contrib.resize(n * dq);
+    b.per_episode.resize(plan.n_chunks * kept);
     let partial_len = gb_partial_len::<true>(ctx.dims, t_max);
     run_chunks(
         plan,
@@ -1900,7 +1930,7 @@ where
     let k = d + 1;
     let len = k * k + k * q;
     let kept = if store { k + q } else { 0 };
-    resized(b.per_episode, n * kept);
+    b.per_episode.resize(n * kept);
     run_chunks(
         plan,
         b.scratch,
