@@ -102,13 +102,25 @@ fn main() -> ExitCode {
     }
 }
 
+/// Starts rayon's pool, whose threads the estimators use, while the demonstrations load: their
+/// creation is a cost of the process, not of the `gradient` stage that would otherwise meet it.
+fn start_thread_pool() {
+    rayon::spawn(|| {});
+}
+
 fn run(command: &Command) -> common::CliResult<()> {
     match command {
         Command::Simulate(SimulateCommand::Lqr(a)) => simulate::simulate_lqr(a),
         Command::Lqr(LqrCommand::Exact(a)) => lqr::lqr_exact(a),
         Command::Lqr(LqrCommand::Expert(a)) => lqr::lqr_expert(a),
-        Command::Jacobian(a) => jacobian::jacobian_command(a),
-        Command::Fit(a) => fit::fit_command(a),
+        Command::Jacobian(a) => {
+            start_thread_pool();
+            jacobian::jacobian_command(a)
+        }
+        Command::Fit(a) => {
+            start_thread_pool();
+            fit::fit_command(a)
+        }
         Command::Cluster(a) => cluster::cluster_command(a),
         Command::MountainCar(MountainCarCommand::Replay(a)) => mountain_car::replay_command(a),
         Command::Simulate(SimulateCommand::MountainCar(a)) => {
