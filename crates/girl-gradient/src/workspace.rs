@@ -13,7 +13,9 @@
 //! so a non-finite score or reward anywhere makes the accumulated result non-finite; only then
 //! is the dataset rescanned, step by step, to name the first offending episode and step.
 
+use std::cell::RefCell;
 use std::ops::Range;
+use std::thread::LocalKey;
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
@@ -86,7 +88,8 @@ pub struct Workspace {
 pub const CACHED_WORKSPACE_MAX_VALUES: usize = 1 << 22;
 
 thread_local! {
-    static CACHED: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::new());
+    static CACHED: RefCell<Workspace> = RefCell::new(Workspace::new());
+    static WORKER_SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
 }
 
 /// Runs `f` with this thread's cached workspace: its buffers have the size of the previous
@@ -96,45 +99,37 @@ thread_local! {
 /// during thread teardown, `f` gets a fresh workspace. Results never depend on which: the
 /// kernels write every value before reading it.
 pub(crate) fn with_cached<R>(f: impl FnOnce(&mut Workspace) -> R) -> R {
-    let mut f = Some(f);
-    let cached = CACHED.try_with(|cell| {
-        let mut ws = cell.try_borrow_mut().ok()?;
-        let f = f.take()?;
-        let out = f(&mut ws);
-        if ws.retained_values() > CACHED_WORKSPACE_MAX_VALUES {
-            *ws = Workspace::new();
-        }
-        Some(out)
-    });
-    match (cached, f) {
-        (Ok(Some(out)), _) => out,
-        (_, Some(f)) => f(&mut Workspace::new()),
-        (_, None) => unreachable!("`f` ran and returned its value"),
-    }
-}
-
-thread_local! {
-    static WORKER_SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+    with_thread_cache(&CACHED, Workspace::retained_values, f)
 }
 
 /// Runs `f` with this thread's cached per-step buffers (a rayon worker's, for the parallel
-/// chunks): kept between calls like [`with_cached`]'s workspace, so that a call on rayon does not
-/// allocate (and fault in) a fresh set per task. A fresh set when the cache is in use further up
-/// this thread's stack or gone (thread teardown); results never depend on which.
+/// chunks), as [`with_cached`] does with the workspace: a call on rayon does not allocate (and
+/// fault in) a fresh set per task.
 fn with_worker_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
+    with_thread_cache(&WORKER_SCRATCH, Scratch::retained_values, f)
+}
+
+/// Runs `f` with the value `cache` holds on this thread, or with a fresh one when it is
+/// borrowed further up the stack or gone (thread teardown); a cached value that retains more
+/// than [`CACHED_WORKSPACE_MAX_VALUES`] afterwards is replaced by a fresh one.
+fn with_thread_cache<T: Default, R>(
+    cache: &'static LocalKey<RefCell<T>>,
+    retained_values: fn(&T) -> usize,
+    f: impl FnOnce(&mut T) -> R,
+) -> R {
     let mut f = Some(f);
-    let cached = WORKER_SCRATCH.try_with(|cell| {
-        let mut s = cell.try_borrow_mut().ok()?;
+    let cached = cache.try_with(|cell| {
+        let mut value = cell.try_borrow_mut().ok()?;
         let f = f.take()?;
-        let out = f(&mut s);
-        if s.retained_values() > CACHED_WORKSPACE_MAX_VALUES {
-            *s = Scratch::default();
+        let out = f(&mut value);
+        if retained_values(&value) > CACHED_WORKSPACE_MAX_VALUES {
+            *value = T::default();
         }
         Some(out)
     });
     match (cached, f) {
         (Ok(Some(out)), _) => out,
-        (_, Some(f)) => f(&mut Scratch::default()),
+        (_, Some(f)) => f(&mut T::default()),
         (_, None) => unreachable!("`f` ran and returned its value"),
     }
 }
