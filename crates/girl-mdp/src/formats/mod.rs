@@ -116,7 +116,7 @@ pub fn echo(text: &str) -> String {
 /// for CRLF, CR-only and blank-line files. This tracker records every line break (`\n`,
 /// `\r\n` or a lone `\r`) by byte offset and maps a record's start offset to the physical
 /// line of its first byte. It also follows CSV quoting to detect an unterminated quote.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, PartialEq)]
 struct LineTracker {
     /// `(start, end)` byte offsets of line breaks not yet passed by a query.
     breaks: VecDeque<(u64, u64)>,
@@ -145,6 +145,49 @@ enum QuoteState {
 
 impl LineTracker {
     fn feed(&mut self, bytes: &[u8]) {
+        // Outside quotes, a buffer without `"` or `\r` (every buffer of an LF file without
+        // quoting) only records its `\n` breaks, and the quote state after it depends on its
+        // last byte alone: what `feed_bytewise` does, found eight bytes at a time.
+        let unquoted = matches!(self.quote, QuoteState::FieldStart | QuoteState::Unquoted);
+        let special = || {
+            bytes
+                .iter()
+                .fold(false, |seen, &b| seen | (b == b'"') | (b == b'\r'))
+        };
+        if !unquoted || self.pending_cr || special() {
+            return self.feed_bytewise(bytes);
+        }
+        let (words, tail) = bytes.as_chunks::<8>();
+        for (k, word) in words.iter().enumerate() {
+            // Exact zero-byte test of `word ^ "\n\n…"`: bit 7 of each byte that was `\n`.
+            let x = u64::from_le_bytes(*word) ^ 0x0a0a_0a0a_0a0a_0a0a;
+            const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+            let mut lf = !(((x & LOW7) + LOW7) | x) & !LOW7;
+            while lf != 0 {
+                let at = self.offset + 8 * k as u64 + u64::from(lf.trailing_zeros() / 8);
+                self.breaks.push_back((at, at + 1));
+                lf &= lf - 1;
+            }
+        }
+        let tail_start = self.offset + 8 * words.len() as u64;
+        for (j, &b) in tail.iter().enumerate() {
+            if b == b'\n' {
+                let at = tail_start + j as u64;
+                self.breaks.push_back((at, at + 1));
+            }
+        }
+        if let Some(&last) = bytes.last() {
+            self.quote = if last == b',' || last == b'\n' {
+                QuoteState::FieldStart
+            } else {
+                QuoteState::Unquoted
+            };
+        }
+        self.offset += bytes.len() as u64;
+    }
+
+    /// [`feed`](Self::feed) one byte at a time: the line-break and quoting state machine.
+    fn feed_bytewise(&mut self, bytes: &[u8]) {
         for &b in bytes {
             let at = self.offset;
             if self.pending_cr {
@@ -784,6 +827,39 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(5), ..ProptestConfig::default() })]
+        /// The tracker fed in buffers (its eight-bytes-at-a-time path wherever a buffer has no
+        /// quote or `\r`) ends in the state of the byte-by-byte machine fed the whole input:
+        /// the same breaks, offset, quote state and quote line.
+        #[test]
+        fn buffered_line_tracking_matches_the_bytewise_machine(
+            plain in proptest::collection::vec(
+                proptest::sample::select(b"a1.,,\n\n ".to_vec()),
+                0..300,
+            ),
+            specials in proptest::collection::vec(
+                (0usize..300, proptest::sample::select(b"\"\r\n".to_vec())),
+                0..4,
+            ),
+            cuts in proptest::collection::vec(0usize..300, 0..6),
+        ) {
+            // Mostly plain text (the fast path), with up to three quotes or carriage returns.
+            let mut bytes = plain;
+            for (at, b) in specials {
+                bytes.insert(at.min(bytes.len()), b);
+            }
+            let mut cuts: Vec<usize> = cuts.into_iter().map(|c| c.min(bytes.len())).collect();
+            cuts.push(0);
+            cuts.push(bytes.len());
+            cuts.sort_unstable();
+            let mut buffered = LineTracker::default();
+            for w in cuts.windows(2) {
+                buffered.feed(&bytes[w[0]..w[1]]);
+            }
+            let mut bytewise = LineTracker::default();
+            bytewise.feed_bytewise(&bytes);
+            prop_assert_eq!(buffered, bytewise);
+        }
+
         #[test]
         fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
             let _ = read_demonstrations_csv(bytes.as_slice(), "fuzz");
