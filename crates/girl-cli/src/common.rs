@@ -303,9 +303,10 @@ impl Fnv1a {
     }
 }
 
-/// A reader that hashes and counts the bytes that pass through it.
+/// A reader that counts the bytes that pass through it and, with `hashing`, hashes them.
 struct HashingReader<R> {
     inner: R,
+    hashing: bool,
     hash: std::rc::Rc<std::cell::Cell<(Fnv1a, u64)>>,
 }
 
@@ -313,7 +314,9 @@ impl<R: Read> Read for HashingReader<R> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         let k = self.inner.read(buf)?;
         let (mut h, n) = self.hash.get();
-        h.update(&buf[..k]);
+        if self.hashing {
+            h.update(&buf[..k]);
+        }
         self.hash.set((h, n + k as u64));
         Ok(k)
     }
@@ -350,6 +353,9 @@ pub(crate) fn load_demos(path: &Path) -> CliResult<Demonstrations> {
         .is_some_and(|e| e.eq_ignore_ascii_case("npz"));
     let bar = load_progress(len, &name);
     let limit = size_limit();
+    // Read before the file, so that the file is hashed only when it will be checked; its
+    // errors are reported after the file's own, as the check comes after the load.
+    let meta_record = if is_npz { Ok(None) } else { demos_record(path) };
     let result = if is_npz {
         read_npz_demonstrations_with_limit(BufReader::new(bar.wrap_read(file)), &name, limit).map(
             |d| {
@@ -363,9 +369,12 @@ pub(crate) fn load_demos(path: &Path) -> CliResult<Demonstrations> {
             },
         )
     } else {
+        // The checksum only matters when a `meta.json` record describes this file: FNV-1a is
+        // serial, one multiply per byte, about a tenth of a large file's load.
         let hash = std::rc::Rc::new(std::cell::Cell::new((Fnv1a::default(), 0u64)));
         let reader = HashingReader {
             inner: bar.wrap_read(file),
+            hashing: matches!(meta_record, Ok(Some(_))),
             hash: std::rc::Rc::clone(&hash),
         };
         read_demonstrations_csv_with_limit(BufReader::new(reader), &name, limit).map(|data| {
@@ -380,8 +389,8 @@ pub(crate) fn load_demos(path: &Path) -> CliResult<Demonstrations> {
     };
     bar.finish_and_clear();
     let (demos, hash) = result?;
-    if let Some((hash, bytes)) = hash {
-        check_against_meta(path, &demos.data, hash, bytes)?;
+    if let (Some((meta_path, record)), Some((hash, bytes))) = (meta_record?, hash) {
+        check_against_meta(path, &demos.data, &meta_path, &record, hash, bytes)?;
     }
     Ok(demos)
 }
@@ -405,19 +414,32 @@ fn read_meta(demos: &Path) -> CliResult<Option<(PathBuf, serde_json::Value)>> {
     Ok(Some((path, meta)))
 }
 
-/// When the `meta.json` next to `demos` has a `"demos"` record for this file (written by
-/// `girl simulate`), checks that the file has the recorded rows, episodes, bytes and checksum.
-fn check_against_meta(demos: &Path, data: &Dataset, hash: Fnv1a, bytes: u64) -> CliResult<()> {
-    let Some((meta_path, meta)) = read_meta(demos)? else {
-        return Ok(());
+/// The `"demos"` record of the `meta.json` next to `demos` (written by `girl simulate`) when it
+/// describes this file, with the `meta.json` path.
+fn demos_record(demos: &Path) -> CliResult<Option<(PathBuf, serde_json::Value)>> {
+    let Some((meta_path, mut meta)) = read_meta(demos)? else {
+        return Ok(None);
     };
-    let Some(record) = meta.get("demos") else {
-        return Ok(());
+    let Some(record) = meta.get_mut("demos").map(serde_json::Value::take) else {
+        return Ok(None);
     };
     let file_name = demos.file_name().and_then(|f| f.to_str());
     if record.get("file").and_then(|f| f.as_str()) != file_name {
-        return Ok(());
+        return Ok(None);
     }
+    Ok(Some((meta_path, record)))
+}
+
+/// Checks that `demos` has the rows, episodes, bytes and checksum its `meta.json` record
+/// ([`demos_record`]) says.
+fn check_against_meta(
+    demos: &Path,
+    data: &Dataset,
+    meta_path: &Path,
+    record: &serde_json::Value,
+    hash: Fnv1a,
+    bytes: u64,
+) -> CliResult<()> {
     let found = json!({
         "rows": data.total_steps(),
         "episodes": data.n_episodes(),
@@ -439,7 +461,7 @@ fn check_against_meta(demos: &Path, data: &Dataset, hash: Fnv1a, bytes: u64) -> 
         return Ok(());
     }
     Err(CliError::Meta {
-        path: meta_path,
+        path: meta_path.to_path_buf(),
         message: format!(
             "{} does not match the set girl simulate wrote ({}): the file was cut short, \
              modified or comes from another run. Re-run girl simulate, or delete the \
