@@ -157,8 +157,11 @@ impl LineTracker {
         if !unquoted || self.pending_cr || special() {
             return self.feed_bytewise(bytes);
         }
+        // The tail padded with zeros (never `\n`), so that every byte goes through one test.
         let (words, tail) = bytes.as_chunks::<8>();
-        for (k, word) in words.iter().enumerate() {
+        let mut padded = [0u8; 8];
+        padded[..tail.len()].copy_from_slice(tail);
+        for (k, word) in words.iter().chain([&padded]).enumerate() {
             // Exact zero-byte test of `word ^ "\n\n…"`: bit 7 of each byte that was `\n`.
             let x = u64::from_le_bytes(*word) ^ 0x0a0a_0a0a_0a0a_0a0a;
             const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
@@ -167,13 +170,6 @@ impl LineTracker {
                 let at = self.offset + 8 * k as u64 + u64::from(lf.trailing_zeros() / 8);
                 self.breaks.push_back((at, at + 1));
                 lf &= lf - 1;
-            }
-        }
-        let tail_start = self.offset + 8 * words.len() as u64;
-        for (j, &b) in tail.iter().enumerate() {
-            if b == b'\n' {
-                let at = tail_start + j as u64;
-                self.breaks.push_back((at, at + 1));
             }
         }
         if let Some(&last) = bytes.last() {
