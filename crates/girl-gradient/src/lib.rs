@@ -72,6 +72,7 @@ mod covariance;
 mod enac;
 mod error;
 mod estimator;
+mod prefetch;
 mod reward_form;
 mod rewards;
 #[cfg(feature = "serde")]

@@ -25,6 +25,7 @@ use girl_policy::DifferentiablePolicy;
 use rayon::prelude::*;
 
 use crate::buffer::HugeBuffer;
+use crate::prefetch::Prefetcher;
 
 use crate::enac::{ENAC_RELATIVE_TOLERANCE, EnacSolver};
 use crate::{
@@ -238,6 +239,16 @@ fn add_centred_column_products(
 
 fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
+}
+
+/// Episode `i + 1` when it is in `episodes` (the one to prefetch while `i` is computed).
+#[inline(always)]
+fn next_episode<'a>(
+    data: &'a Dataset<'a>,
+    i: usize,
+    episodes: &Range<usize>,
+) -> Option<Episode<'a>> {
+    (i + 1 < episodes.end).then(|| data.episode(i + 1))
 }
 
 /// Score of step `t` into `score`; the step's rewards ([`step_rewards`]).
@@ -1174,10 +1185,12 @@ fn gb_traverse<const KEEP: bool, P, W>(
     let lhs = sized(&mut s.lhs, t_max * per_block * wu);
     let rhs = sized(&mut s.rhs, t_max * per_block * wv);
     let running = &mut s.running[..d];
+    let prefetcher = Prefetcher::new(ctx.data);
     for first in episodes.clone().step_by(per_block) {
         let len = per_block.min(episodes.end - first);
         for e in 0..len {
             let ep = ctx.data.episode(first + e);
+            let next = next_episode(ctx.data, first + e, &episodes);
             running.fill(0.0);
             for (t, &w) in ctx.gamma_pow.iter().enumerate() {
                 let at = t * per_block + e;
@@ -1188,6 +1201,7 @@ fn gb_traverse<const KEEP: bool, P, W>(
                     v.fill(0.0);
                     continue;
                 }
+                prefetcher.row(next.as_ref(), t);
                 let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
                 let (u_s, u_s2) = u.split_at_mut(d);
                 let per_component = running.iter_mut().zip(u_s).zip(u_s2);
@@ -1558,11 +1572,13 @@ fn gb_keep_blocked<S: pulp::Simd, P, W>(
     let fw = sized(&mut s.rhs, per_block * t_max * q);
     let run = sized(&mut s.tmp, t_max * d);
     let step_scores = sized(&mut s.step_scores, t_max * d);
+    let prefetcher = Prefetcher::new(ctx.data);
     for first in episodes.clone().step_by(per_block) {
         let len = per_block.min(episodes.end - first);
         for e in 0..len {
             let k = first - episodes.start + e;
             let ep = ctx.data.episode(first + e);
+            let next = next_episode(ctx.data, first + e, &episodes);
             let steps = ep.len();
             let g = &mut step_scores[..steps * d];
             ctx.policy.score_steps(ep.states(), ep.actions(), g);
@@ -1583,6 +1599,7 @@ fn gb_keep_blocked<S: pulp::Simd, P, W>(
                     z_t,
                     &mut w_sums[at],
                 );
+                prefetcher.row(next.as_ref(), t);
                 let phi = step_rewards(ctx.rewards, &ep, t, &mut s.phi);
                 for (f, &r) in fw_e[t * q..(t + 1) * q].iter_mut().zip(phi) {
                     *f = w * r;

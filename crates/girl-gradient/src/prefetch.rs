@@ -1,0 +1,118 @@
+//! [`Prefetcher`]: software prefetch of the next episode's data while the current one is
+//! computed.
+//!
+//! The estimators' traversals read each episode's states, actions and reward features once,
+//! from arrays larger than the last-level cache (24 MB for 1000 × 50 steps in 20-D). The
+//! hardware prefetchers follow each stream, but not far enough ahead to hide memory behind the
+//! per-episode arithmetic (faer's products in the blocked kernels), so the first loads of every
+//! episode stall. Asking for the next episode one step row at a time, as the current episode's
+//! steps are computed, overlaps the two (docs/performance.md). A prefetch is a hint: it never
+//! changes a result.
+
+use girl_mdp::{Dataset, Episode};
+
+/// `f64` values per cache line on the CPUs we target (64-byte lines).
+const CACHE_LINE_VALUES: usize = 64 / std::mem::size_of::<f64>();
+
+/// Datasets whose states, actions and reward features take fewer bytes are not prefetched:
+/// they stay in the last-level cache between calls (16 MiB, half a large L3), where the
+/// prefetch instructions would only cost.
+const PREFETCH_MIN_BYTES: usize = 16 << 20;
+
+/// Issues prefetches where the CPU has an instruction for it (x86-64 with SSE, detected once
+/// per call) and the dataset is larger than [`PREFETCH_MIN_BYTES`]; nothing otherwise.
+#[derive(Clone, Copy)]
+pub(crate) struct Prefetcher {
+    /// Values per step of the states, actions and reward features.
+    widths: [usize; 3],
+    #[cfg(target_arch = "x86_64")]
+    sse: Option<pulp::core_arch::x86::Sse>,
+}
+
+impl Prefetcher {
+    pub(crate) fn new(data: &Dataset) -> Self {
+        Self::from_bytes(data, PREFETCH_MIN_BYTES)
+    }
+
+    /// Prefetching when `data`'s arrays take at least `min_bytes`.
+    fn from_bytes(data: &Dataset, min_bytes: usize) -> Self {
+        let values = data.states().len() + data.actions().len() + data.features().len();
+        let large = values.saturating_mul(std::mem::size_of::<f64>()) >= min_bytes;
+        Self {
+            widths: [data.state_dim(), data.action_dim(), data.feature_dim()],
+            #[cfg(target_arch = "x86_64")]
+            sse: pulp::core_arch::x86::Sse::try_new().filter(|_| large),
+        }
+    }
+
+    /// Prefetches row `t` of `episode`'s states, actions and reward features (nothing past its
+    /// end), a cache line at a time and the row's last value included. Called at step `t` of
+    /// the current episode with the next one, it brings that one in a row per step.
+    #[inline(always)]
+    pub(crate) fn row(&self, episode: Option<&Episode<'_>>, t: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(sse), Some(ep)) = (self.sse, episode) {
+            let arrays = [ep.states(), ep.actions(), ep.all_features()];
+            for (values, width) in arrays.into_iter().zip(self.widths) {
+                let Some(row) = values.get(t * width..(t + 1) * width) else {
+                    continue;
+                };
+                for line in row.chunks(CACHE_LINE_VALUES) {
+                    sse._mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast());
+                }
+                if let Some(last) = row.last() {
+                    let at = std::ptr::from_ref(last).cast();
+                    sse._mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(at);
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (episode, t);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use girl_mdp::DatasetBuilder;
+
+    /// Episodes of 3, 1 and 2 steps; rows of 9 state values (across two cache lines), 1 action
+    /// value and 3 features.
+    fn dataset() -> Dataset<'static> {
+        let mut b = DatasetBuilder::new(9, 1, 3);
+        for len in [3, 1, 2] {
+            for t in 0..len {
+                b.push_step(&[t as f64; 9], &[1.0], &[0.5; 3]).unwrap();
+            }
+            b.end_episode(false).unwrap();
+        }
+        b.build().unwrap()
+    }
+
+    #[test]
+    fn small_datasets_are_not_prefetched() {
+        let data = dataset();
+        assert_eq!(Prefetcher::new(&data).widths, [9, 1, 3]);
+        #[cfg(target_arch = "x86_64")]
+        {
+            assert!(Prefetcher::new(&data).sse.is_none());
+            let available = pulp::core_arch::x86::Sse::is_available();
+            assert_eq!(Prefetcher::from_bytes(&data, 0).sse.is_some(), available);
+        }
+    }
+
+    /// Rows past an episode's end are skipped and rows across cache lines asked for without a
+    /// panic (the bounds are those of the slices).
+    #[test]
+    fn rows_past_the_end_and_empty_rows_are_skipped() {
+        let data = dataset();
+        let prefetcher = Prefetcher::from_bytes(&data, 0);
+        for i in 0..data.n_episodes() {
+            let ep = data.episode(i);
+            for t in 0..5 {
+                prefetcher.row(Some(&ep), t);
+            }
+        }
+        prefetcher.row(None, 0);
+    }
+}
