@@ -4,9 +4,11 @@
 //! The estimators' traversals read each episode's states, actions and reward features once,
 //! from arrays larger than the last-level cache (24 MB for 1000 × 50 steps in 20-D). The
 //! hardware prefetchers follow each stream, but not far enough ahead to hide memory behind the
-//! per-episode arithmetic (faer's products in the blocked kernels), so the first loads of every
-//! episode stall. Asking for the next episode one step row at a time, as the current episode's
-//! steps are computed, overlaps the two (docs/performance.md). A prefetch is a hint: it never
+//! per-episode arithmetic (faer's products in GB's blocked kernels and in G's), so the first
+//! loads of every episode stall. Asking for the next episode one step row at a time, as the
+//! current episode's steps are computed, overlaps the two (docs/performance.md). R, RB, eNAC
+//! and GB's lane kernels (d, q ≤ 8) do little per step, the hardware keeps up with them, and
+//! there even a disabled prefetch check cost 7 % (5-D GB). A prefetch is a hint: it never
 //! changes a result.
 
 use girl_mdp::{Dataset, Episode};

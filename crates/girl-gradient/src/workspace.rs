@@ -1014,10 +1014,13 @@ where
             let rhs = sized(&mut s.rhs, block * q);
             let running = &mut s.running[..d];
             let mut filled = 0;
-            for i in episodes {
+            let prefetcher = Prefetcher::new(ctx.data);
+            for i in episodes.clone() {
                 let ep = ctx.data.episode(i);
+                let next = next_episode(ctx.data, i, &episodes);
                 running.fill(0.0);
                 for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+                    prefetcher.row(next.as_ref(), t);
                     let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
                     let u = &mut lhs[filled * d..(filled + 1) * d];
                     for ((x, us), &g) in running.iter_mut().zip(u).zip(&s.score) {
@@ -1071,10 +1074,13 @@ where
             let lhs = sized(&mut s.lhs, t_max * d);
             let rhs = sized(&mut s.rhs, t_max * q);
             let running = &mut s.running[..d];
-            for (c, i) in contrib.chunks_exact_mut(dq).zip(episodes) {
+            let prefetcher = Prefetcher::new(ctx.data);
+            for (c, i) in contrib.chunks_exact_mut(dq).zip(episodes.clone()) {
                 let ep = ctx.data.episode(i);
+                let next = next_episode(ctx.data, i, &episodes);
                 running.fill(0.0);
                 for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
+                    prefetcher.row(next.as_ref(), t);
                     let phi = observe(ctx.policy, ctx.rewards, &ep, t, &mut s.score, &mut s.phi);
                     let u = &mut lhs[t * d..(t + 1) * d];
                     for ((x, us), &g) in running.iter_mut().zip(u).zip(&s.score) {
