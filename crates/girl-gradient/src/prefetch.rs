@@ -14,21 +14,23 @@
 use girl_mdp::{Dataset, Episode};
 
 /// `f64` values per cache line on the CPUs we target (64-byte lines).
+#[cfg(target_arch = "x86_64")]
 const CACHE_LINE_VALUES: usize = 64 / std::mem::size_of::<f64>();
 
 /// Datasets whose states, actions and reward features take fewer bytes are not prefetched:
 /// they stay in the last-level cache between calls (16 MiB, half a large L3), where the
 /// prefetch instructions would only cost.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 const PREFETCH_MIN_BYTES: usize = 16 << 20;
 
 /// Issues prefetches where the CPU has an instruction for it (x86-64 with SSE, detected once
 /// per call) and the dataset is larger than [`PREFETCH_MIN_BYTES`]; nothing otherwise.
 #[derive(Clone, Copy)]
 pub(crate) struct Prefetcher {
-    /// Values per step of the states, actions and reward features.
-    widths: [usize; 3],
+    /// When prefetching: the instruction set's token and the values per step of the states,
+    /// actions and reward features.
     #[cfg(target_arch = "x86_64")]
-    sse: Option<pulp::core_arch::x86::Sse>,
+    active: Option<(pulp::core_arch::x86::Sse, [usize; 3])>,
 }
 
 impl Prefetcher {
@@ -38,12 +40,20 @@ impl Prefetcher {
 
     /// Prefetching when `data`'s arrays take at least `min_bytes`.
     fn from_bytes(data: &Dataset, min_bytes: usize) -> Self {
-        let values = data.states().len() + data.actions().len() + data.features().len();
-        let large = values.saturating_mul(std::mem::size_of::<f64>()) >= min_bytes;
-        Self {
-            widths: [data.state_dim(), data.action_dim(), data.feature_dim()],
-            #[cfg(target_arch = "x86_64")]
-            sse: pulp::core_arch::x86::Sse::try_new().filter(|_| large),
+        #[cfg(target_arch = "x86_64")]
+        {
+            let values = data.states().len() + data.actions().len() + data.features().len();
+            let large = values.saturating_mul(std::mem::size_of::<f64>()) >= min_bytes;
+            let widths = [data.state_dim(), data.action_dim(), data.feature_dim()];
+            let sse = pulp::core_arch::x86::Sse::try_new().filter(|_| large);
+            Self {
+                active: sse.map(|sse| (sse, widths)),
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (data, min_bytes);
+            Self {}
         }
     }
 
@@ -53,9 +63,9 @@ impl Prefetcher {
     #[inline(always)]
     pub(crate) fn row(&self, episode: Option<&Episode<'_>>, t: usize) {
         #[cfg(target_arch = "x86_64")]
-        if let (Some(sse), Some(ep)) = (self.sse, episode) {
+        if let (Some((sse, widths)), Some(ep)) = (self.active, episode) {
             let arrays = [ep.states(), ep.actions(), ep.all_features()];
-            for (values, width) in arrays.into_iter().zip(self.widths) {
+            for (values, width) in arrays.into_iter().zip(widths) {
                 let Some(row) = values.get(t * width..(t + 1) * width) else {
                     continue;
                 };
@@ -92,21 +102,19 @@ mod tests {
     }
 
     #[test]
+    #[cfg(target_arch = "x86_64")]
     fn small_datasets_are_not_prefetched() {
         let data = dataset();
-        assert_eq!(Prefetcher::new(&data).widths, [9, 1, 3]);
-        #[cfg(target_arch = "x86_64")]
-        {
-            assert!(Prefetcher::new(&data).sse.is_none());
-            let available = pulp::core_arch::x86::Sse::is_available();
-            assert_eq!(Prefetcher::from_bytes(&data, 0).sse.is_some(), available);
-        }
+        assert!(Prefetcher::new(&data).active.is_none());
+        let widths = Prefetcher::from_bytes(&data, 0).active.map(|(_, w)| w);
+        let available = pulp::core_arch::x86::Sse::is_available();
+        assert_eq!(widths, available.then_some([9, 1, 3]));
     }
 
     /// Rows past an episode's end are skipped and rows across cache lines asked for without a
     /// panic (the bounds are those of the slices).
     #[test]
-    fn rows_past_the_end_and_empty_rows_are_skipped() {
+    fn rows_past_the_end_are_skipped() {
         let data = dataset();
         let prefetcher = Prefetcher::from_bytes(&data, 0);
         for i in 0..data.n_episodes() {
