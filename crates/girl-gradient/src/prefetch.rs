@@ -20,7 +20,6 @@ const CACHE_LINE_VALUES: usize = 64 / std::mem::size_of::<f64>();
 /// Datasets whose states, actions and reward features take fewer bytes are not prefetched:
 /// they stay in the last-level cache between calls (16 MiB, half a large L3), where the
 /// prefetch instructions would only cost.
-#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 const PREFETCH_MIN_BYTES: usize = 16 << 20;
 
 /// Issues prefetches where the CPU has an instruction for it (x86-64 with SSE, detected once
