@@ -11,6 +11,8 @@
 //! there even a disabled prefetch check cost 7 % (5-D GB). A prefetch is a hint: it never
 //! changes a result.
 
+use std::ops::Range;
+
 use girl_mdp::{Dataset, Episode};
 
 /// `f64` values per cache line on the CPUs we target (64-byte lines).
@@ -54,6 +56,24 @@ impl Prefetcher {
             let _ = (data, min_bytes);
             Self {}
         }
+    }
+
+    /// Episode `i + 1` when it is in `episodes` and prefetching is on: the one to ask for while
+    /// `i` is computed (`None` otherwise, so that an inactive prefetcher costs one test per step).
+    #[inline(always)]
+    pub(crate) fn next<'a>(
+        &self,
+        data: &'a Dataset<'a>,
+        i: usize,
+        episodes: &Range<usize>,
+    ) -> Option<Episode<'a>> {
+        #[cfg(target_arch = "x86_64")]
+        if self.active.is_some() && i + 1 < episodes.end {
+            return Some(data.episode(i + 1));
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (data, i, episodes);
+        None
     }
 
     /// Prefetches row `t` of `episode`'s states, actions and reward features (nothing past its
@@ -108,6 +128,24 @@ mod tests {
         let widths = Prefetcher::from_bytes(&data, 0).active.map(|(_, w)| w);
         let available = pulp::core_arch::x86::Sse::is_available();
         assert_eq!(widths, available.then_some([9, 1, 3]));
+    }
+
+    /// The next episode is lent within the range only, and only when prefetching.
+    #[test]
+    fn the_next_episode_stays_in_the_range() {
+        let data = dataset();
+        assert!(Prefetcher::new(&data).next(&data, 0, &(0..3)).is_none());
+        let on = Prefetcher::from_bytes(&data, 0);
+        let lengths: Vec<Option<usize>> = (0..3)
+            .map(|i| on.next(&data, i, &(0..2)).map(|e| e.len()))
+            .collect();
+        #[cfg(target_arch = "x86_64")]
+        if pulp::core_arch::x86::Sse::is_available() {
+            // Episodes of 3, 1 and 2 steps: after 0 comes the 1-step one; 1 ends the range.
+            assert_eq!(lengths, [Some(1), None, None]);
+            return;
+        }
+        assert_eq!(lengths, [None, None, None]);
     }
 
     /// Rows past an episode's end are skipped and rows across cache lines asked for without a

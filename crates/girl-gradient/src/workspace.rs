@@ -241,16 +241,6 @@ fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
-/// Episode `i + 1` when it is in `episodes` (the one to prefetch while `i` is computed).
-#[inline(always)]
-fn next_episode<'a>(
-    data: &'a Dataset<'a>,
-    i: usize,
-    episodes: &Range<usize>,
-) -> Option<Episode<'a>> {
-    (i + 1 < episodes.end).then(|| data.episode(i + 1))
-}
-
 /// Score of step `t` into `score`; the step's rewards ([`step_rewards`]).
 #[inline(always)]
 fn observe<'a: 'p, 'p, P, W>(
@@ -1017,7 +1007,7 @@ where
             let prefetcher = Prefetcher::new(ctx.data);
             for i in episodes.clone() {
                 let ep = ctx.data.episode(i);
-                let next = next_episode(ctx.data, i, &episodes);
+                let next = prefetcher.next(ctx.data, i, &episodes);
                 running.fill(0.0);
                 for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
                     prefetcher.row(next.as_ref(), t);
@@ -1077,7 +1067,7 @@ where
             let prefetcher = Prefetcher::new(ctx.data);
             for (c, i) in contrib.chunks_exact_mut(dq).zip(episodes.clone()) {
                 let ep = ctx.data.episode(i);
-                let next = next_episode(ctx.data, i, &episodes);
+                let next = prefetcher.next(ctx.data, i, &episodes);
                 running.fill(0.0);
                 for (t, &w) in ctx.gamma_pow[..ep.len()].iter().enumerate() {
                     prefetcher.row(next.as_ref(), t);
@@ -1196,7 +1186,7 @@ fn gb_traverse<const KEEP: bool, P, W>(
         let len = per_block.min(episodes.end - first);
         for e in 0..len {
             let ep = ctx.data.episode(first + e);
-            let next = next_episode(ctx.data, first + e, &episodes);
+            let next = prefetcher.next(ctx.data, first + e, &episodes);
             running.fill(0.0);
             for (t, &w) in ctx.gamma_pow.iter().enumerate() {
                 let at = t * per_block + e;
@@ -1584,7 +1574,7 @@ fn gb_keep_blocked<S: pulp::Simd, P, W>(
         for e in 0..len {
             let k = first - episodes.start + e;
             let ep = ctx.data.episode(first + e);
-            let next = next_episode(ctx.data, first + e, &episodes);
+            let next = prefetcher.next(ctx.data, first + e, &episodes);
             let steps = ep.len();
             let g = &mut step_scores[..steps * d];
             ctx.policy.score_steps(ep.states(), ep.actions(), g);
