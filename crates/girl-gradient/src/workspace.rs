@@ -212,11 +212,7 @@ fn add_centred_column_products(
     let len = contrib.len() / dq;
     let centred = sized(tmp, len * dq);
     for (x, c) in centred.chunks_exact_mut(dq).zip(contrib.chunks_exact(dq)) {
-        for p in 0..d {
-            for r in 0..q {
-                x[r * d + p] = c[p * q + r] - centre[p * q + r];
-            }
-        }
+        transpose_into(c, q, Some(centre), d, q, x, d);
     }
     let a = MatRef::from_row_major_slice(centred, len, dq);
     for (r, block) in blocks.chunks_exact_mut(d * d).enumerate() {
@@ -1246,26 +1242,76 @@ fn kept_strides(dims: Dims, t_max: usize) -> (usize, usize) {
     }
 }
 
-/// The running scores of episode `k` of the chunk (`rows`, one `S_t` per step, `d` components
-/// or more) into `scores`, in rows of `T_max` where [`kept_strides`] puts them, zero beyond
-/// the episode's end.
+/// The running scores of episode `k` of the chunk (`steps` rows of `run`, one `S_t` per
+/// step, `run_stride` apart, of which the first `d` components are kept) into `scores`, in
+/// rows of `T_max` where [`kept_strides`] puts them, zero beyond the episode's end.
 #[inline(always)]
-fn keep_running_scores<'r>(
+fn keep_running_scores(
     scores: &mut [f64],
     (p_stride, row_stride): (usize, usize),
     k: usize,
     t_max: usize,
     d: usize,
-    rows: impl ExactSizeIterator<Item = &'r [f64]> + Clone,
+    (run, run_stride, steps): (&[f64], usize, usize),
 ) {
-    let steps = rows.len();
+    let at = k * row_stride;
+    transpose_into(run, run_stride, None, steps, d, &mut scores[at..], p_stride);
     for p in 0..d {
-        let at = p * p_stride + k * row_stride;
-        let (head, tail) = scores[at..at + t_max].split_at_mut(steps);
-        for (x, s_t) in head.iter_mut().zip(rows.clone()) {
-            *x = s_t[p];
+        scores[at + p * p_stride + steps..at + p * p_stride + t_max].fill(0.0);
+    }
+}
+
+/// `dst[j·dst_stride + i] = src[i·src_stride + j] − centre[i·src_stride + j]` (no subtraction
+/// without a centre) for `i < rows`, `j < cols`: a transposing copy by tiles of 4 × 4, each
+/// read as four rows and written as four columns of four consecutive values, instead of a
+/// store to a new cache line for every value. The values and the one subtraction
+/// per value are the same whatever the tiling, so results do not depend on it.
+#[inline(always)]
+fn transpose_into(
+    src: &[f64],
+    src_stride: usize,
+    centre: Option<&[f64]>,
+    rows: usize,
+    cols: usize,
+    dst: &mut [f64],
+    dst_stride: usize,
+) {
+    const TILE: usize = 4;
+    let value = |i: usize, j: usize| {
+        let at = i * src_stride + j;
+        centre.map_or(src[at], |c| src[at] - c[at])
+    };
+    let (full_rows, full_cols) = (rows - rows % TILE, cols - cols % TILE);
+    for i0 in (0..full_rows).step_by(TILE) {
+        for j0 in (0..full_cols).step_by(TILE) {
+            let tile: [[f64; TILE]; TILE] = std::array::from_fn(|i| {
+                let at = (i0 + i) * src_stride + j0;
+                let row: [f64; TILE] = src[at..at + TILE].try_into().expect("a tile row");
+                match centre {
+                    Some(c) => {
+                        let c_row: [f64; TILE] = c[at..at + TILE].try_into().expect("a tile row");
+                        std::array::from_fn(|j| row[j] - c_row[j])
+                    }
+                    None => row,
+                }
+            });
+            for j in 0..TILE {
+                let at = (j0 + j) * dst_stride + i0;
+                let column: &mut [f64; TILE] =
+                    (&mut dst[at..at + TILE]).try_into().expect("a tile column");
+                *column = std::array::from_fn(|i| tile[i][j]);
+            }
         }
-        tail.fill(0.0);
+        for j in full_cols..cols {
+            for i in i0..i0 + TILE {
+                dst[j * dst_stride + i] = value(i, j);
+            }
+        }
+    }
+    for i in full_rows..rows {
+        for j in 0..cols {
+            dst[j * dst_stride + i] = value(i, j);
+        }
     }
 }
 
@@ -1484,7 +1530,7 @@ fn gb_keep_lanes<const L: usize, const R: usize, const DQ: usize, P, W>(
             *fw_t = lanes::<L>(phi, w);
         }
         let (run, fw) = (&run_buf[..steps], &fw_buf[..steps]);
-        keep_running_scores(scores, strides, k, t_max, d, run.iter().map(|s_t| &s_t[..]));
+        keep_running_scores(scores, strides, k, t_max, d, (run.as_flattened(), L, steps));
         for ((at, s_t), f) in acc.chunks_exact_mut(rows).zip(run).zip(fw) {
             let s_t = *s_t;
             let sq: [f64; L] = std::array::from_fn(|l| s_t[l] * s_t[l]);
@@ -1603,8 +1649,7 @@ fn gb_keep_blocked<S: pulp::Simd, P, W>(
             }
             sq_e[steps * d..].fill(0.0);
             fw_e[steps * q..].fill(0.0);
-            let rows = run[..steps * d].chunks_exact(d.max(1));
-            keep_running_scores(scores, strides, k, t_max, d, rows);
+            keep_running_scores(scores, strides, k, t_max, d, (run, d, steps));
             let c_i = &mut contrib[k * dq..(k + 1) * dq];
             if steps == 0 {
                 c_i.fill(0.0);
@@ -2186,6 +2231,46 @@ mod tests {
 
     use super::*;
     use crate::DatasetFeatures;
+
+    /// The tiled transposing copy against its definition, element by element, for shapes with
+    /// and without full 4 × 4 tiles, strides wider than the rows, with and without a centre;
+    /// values outside the destination's rows stay untouched.
+    #[test]
+    fn transpose_into_matches_its_definition() {
+        for (rows, cols) in [(0, 3), (1, 1), (3, 5), (4, 4), (7, 9), (8, 12), (13, 6)] {
+            let (src_stride, dst_stride) = (cols + 2, rows + 3);
+            let src: Vec<f64> = (0..rows * src_stride).map(|i| (i as f64).sin()).collect();
+            let centre: Vec<f64> = (0..rows * src_stride).map(|i| 0.5 * i as f64).collect();
+            for with_centre in [false, true] {
+                let c = with_centre.then_some(&centre[..]);
+                let mut dst = vec![f64::NAN; cols * dst_stride];
+                transpose_into(&src, src_stride, c, rows, cols, &mut dst, dst_stride);
+                for j in 0..cols {
+                    for i in 0..dst_stride {
+                        let got = dst[j * dst_stride + i];
+                        if i >= rows {
+                            assert!(
+                                got.is_nan(),
+                                "({rows}, {cols}): wrote outside at ({i}, {j})"
+                            );
+                            continue;
+                        }
+                        let at = i * src_stride + j;
+                        let want = if with_centre {
+                            src[at] - centre[at]
+                        } else {
+                            src[at]
+                        };
+                        assert_eq!(
+                            got.to_bits(),
+                            want.to_bits(),
+                            "({rows}, {cols}) at ({i}, {j})"
+                        );
+                    }
+                }
+            }
+        }
+    }
 
     /// Runs `f` on GB's context for the paper LQR's expert in `dim` dimensions (equal weights)
     /// on `n` episodes simulated with `seed`.
