@@ -101,7 +101,7 @@ pub(crate) fn load(path: &Path) -> PyResult<Dataset<'static>> {
     let result = if is_npz {
         read_demonstrations_npz(BufReader::new(file), &name)
     } else {
-        read_demonstrations_csv(BufReader::new(file), &name)
+        read_demonstrations_csv(file, &name)
     };
     result.map_err(value_error)
 }

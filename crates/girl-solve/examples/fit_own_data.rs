@@ -22,11 +22,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let gamma: f64 = gamma.parse()?;
 
-    let file = BufReader::new(File::open(demos_path)?);
+    let file = File::open(demos_path)?;
     let demos = if demos_path.ends_with(".npz") {
-        read_demonstrations_npz(file, demos_path)?
+        read_demonstrations_npz(BufReader::new(file), demos_path)?
     } else {
-        read_demonstrations_csv(file, demos_path)?
+        read_demonstrations_csv(file, demos_path)? // the CSV reader buffers its input itself
     };
     let spec = PolicySpec::from_reader(BufReader::new(File::open(policy_path)?), policy_path)?;
     let expert = spec.build(&demos, policy_path)?; // θ fitted by MLE when the file has none

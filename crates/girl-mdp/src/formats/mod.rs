@@ -147,30 +147,14 @@ impl LineTracker {
     fn feed(&mut self, bytes: &[u8]) {
         // Outside quotes, a buffer without `"` or `\r` (every buffer of an LF file without
         // quoting) only records its `\n` breaks, and the quote state after it depends on its
-        // last byte alone: what `feed_bytewise` does, found eight bytes at a time.
+        // last byte alone: what `feed_bytewise` does, found by memchr's vectorized searches.
         let unquoted = matches!(self.quote, QuoteState::FieldStart | QuoteState::Unquoted);
-        let special = || {
-            bytes
-                .iter()
-                .fold(false, |seen, &b| seen | (b == b'"') | (b == b'\r'))
-        };
-        if !unquoted || self.pending_cr || special() {
+        if !unquoted || self.pending_cr || memchr::memchr2(b'"', b'\r', bytes).is_some() {
             return self.feed_bytewise(bytes);
         }
-        // The tail padded with zeros (never `\n`), so that every byte goes through one test.
-        let (words, tail) = bytes.as_chunks::<8>();
-        let mut padded = [0u8; 8];
-        padded[..tail.len()].copy_from_slice(tail);
-        for (k, word) in words.iter().chain([&padded]).enumerate() {
-            // Exact zero-byte test of `word ^ "\n\n…"`: bit 7 of each byte that was `\n`.
-            let x = u64::from_le_bytes(*word) ^ 0x0a0a_0a0a_0a0a_0a0a;
-            const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
-            let mut lf = !(((x & LOW7) + LOW7) | x) & !LOW7;
-            while lf != 0 {
-                let at = self.offset + 8 * k as u64 + u64::from(lf.trailing_zeros() / 8);
-                self.breaks.push_back((at, at + 1));
-                lf &= lf - 1;
-            }
+        for at in memchr::memchr_iter(b'\n', bytes) {
+            let at = self.offset + at as u64;
+            self.breaks.push_back((at, at + 1));
         }
         if let Some(&last) = bytes.last() {
             self.quote = if last == b',' || last == b'\n' {
@@ -382,6 +366,10 @@ fn layout(source: &str, line: u64, header: &csv::StringRecord) -> Result<Layout,
     })
 }
 
+/// Bytes the CSV reader asks its source for at a time: the reader buffers its input itself,
+/// so a caller need not wrap a file in a `BufReader` (which would copy every byte once more).
+const CSV_BUFFER: usize = 1 << 16;
+
 /// Reads demonstrations in the CSV format of `docs/formats.md`:
 /// a header `episode,step,s0..s{n-1},a0..a{m-1},phi0..phi{q-1}[,terminal]` (any column order),
 /// then one row per step, rows grouped by episode, steps consecutive from 0. `terminal` (0/1)
@@ -390,8 +378,9 @@ fn layout(source: &str, line: u64, header: &csv::StringRecord) -> Result<Layout,
 /// Line numbers in errors are physical lines of the input (line breaks `\n`, `\r\n` or `\r`,
 /// blank lines counted); echoed input is cut to [`ECHO_LIMIT`] characters.
 ///
-/// The values read are held within the default [`SizeLimit`]
-/// ([`read_demonstrations_csv_with_limit`] takes another).
+/// The input is read in blocks of 64 KiB: a file needs no `BufReader`. The values read are
+/// held within the default [`SizeLimit`] ([`read_demonstrations_csv_with_limit`] takes
+/// another).
 pub fn read_demonstrations_csv<R: Read>(
     reader: R,
     source: &str,
@@ -412,7 +401,7 @@ pub fn read_demonstrations_csv_with_limit<R: Read>(
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
-        .trim(csv::Trim::All)
+        .buffer_capacity(CSV_BUFFER)
         .from_reader(TrackedReader {
             inner: reader,
             tracker: Rc::clone(&tracker),
@@ -453,7 +442,7 @@ pub fn read_demonstrations_csv_with_limit<R: Read>(
     let parsed = (|| -> Result<Dataset<'static>, FormatError> {
         let header = rdr.headers().map_err(map_csv)?.clone();
         let header_line = header.position().map_or(1, |p| physical(p.byte()));
-        if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
+        if header.is_empty() || (header.len() == 1 && header[0].trim().is_empty()) {
             return Err(FormatError::new(
                 loc(None),
                 FormatErrorKind::Empty,
@@ -493,28 +482,31 @@ pub fn read_demonstrations_csv_with_limit<R: Read>(
                 line: Some(line),
                 column: Some((i + 1, lay.names[i].clone())),
             };
+            // Fields are read without surrounding whitespace. Trimmed here, field by field, not
+            // by the `csv` reader: its `Trim::All` builds a new record for every row.
+            let field = |i: usize| record[i].trim();
             let integer = |i: usize| -> Result<i64, FormatError> {
-                record[i].parse::<i64>().map_err(|_| {
+                field(i).parse::<i64>().map_err(|_| {
                     FormatError::new(
                         field_loc(i),
                         FormatErrorKind::NotANumber,
-                        format!("'{}' is not an integer", echo(&record[i])),
+                        format!("'{}' is not an integer", echo(field(i))),
                     )
                 })
             };
             let number = |i: usize| -> Result<f64, FormatError> {
-                let v = record[i].parse::<f64>().map_err(|_| {
+                let v = field(i).parse::<f64>().map_err(|_| {
                     FormatError::new(
                         field_loc(i),
                         FormatErrorKind::NotANumber,
-                        format!("'{}' is not a number", echo(&record[i])),
+                        format!("'{}' is not a number", echo(field(i))),
                     )
                 })?;
                 if !v.is_finite() {
                     return Err(FormatError::new(
                         field_loc(i),
                         FormatErrorKind::NonFinite,
-                        format!("'{}' is not finite", echo(&record[i])),
+                        format!("'{}' is not finite", echo(field(i))),
                     ));
                 }
                 Ok(v)
@@ -523,7 +515,7 @@ pub fn read_demonstrations_csv_with_limit<R: Read>(
             let step = integer(lay.step)?;
             let terminal = match lay.terminal {
                 None => false,
-                Some(i) => match &record[i] {
+                Some(i) => match field(i) {
                     "0" | "" => false,
                     "1" => true,
                     other => {
@@ -685,6 +677,29 @@ mod tests {
         assert_eq!(d.terminal(), &[true, false]);
         assert_eq!(d.episode(0).features(1), &[-3.0, -4.0]);
         assert_eq!(d.episode(1).len(), 1);
+    }
+
+    /// Whitespace around names and values (spaces, tabs, a no-break space, inside quotes too)
+    /// is not part of them: the file reads as its clean twin, and an error echoes the value
+    /// without it. A header of blanks is an empty file.
+    #[test]
+    fn whitespace_around_fields_is_ignored() {
+        let clean = read(
+            "episode,step,s0,a0,phi0,terminal\n\
+             0,0,1.5,0.1,-1,0\n\
+             0,1,2.5,0.2,-3,1\n",
+        )
+        .unwrap();
+        let padded = read(
+            " episode ,\tstep, s0 ,a0\u{a0},phi0 , terminal\n\
+             0 , 0,\t1.5\t,0.1,\" -1 \",0\n\
+             \u{a0}0,1 ,2.5,  0.2,-3,1 \n",
+        )
+        .unwrap();
+        assert_eq!(padded, clean);
+        let e = err("episode,step,s0,a0,phi0\n0,0, 1.5x ,0.1,-1\n");
+        assert!(e.message.contains("'1.5x' is not a number"), "{e}");
+        assert_eq!(err(" \n").kind, FormatErrorKind::Empty);
     }
 
     #[test]
