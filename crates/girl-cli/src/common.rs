@@ -303,21 +303,115 @@ impl Fnv1a {
     }
 }
 
-/// A reader that counts the bytes that pass through it and, with `hashing`, hashes them.
+/// Bytes handed to the hashing thread at a time, and how many such buffers circulate between
+/// the reader and that thread (what bounds the memory the hashing adds).
+const HASH_CHUNK: usize = 1 << 20;
+const HASH_BUFFERS: usize = 4;
+
+/// A reader that counts the bytes that pass through it and, when it has a hashing thread
+/// ([`HashingReader::spawn_hasher`]), passes them on to it in chunks of [`HASH_CHUNK`], so that
+/// FNV-1a, one serial multiply per byte, runs beside the parsing instead of before it.
 struct HashingReader<R> {
     inner: R,
-    hashing: bool,
-    hash: std::rc::Rc<std::cell::Cell<(Fnv1a, u64)>>,
+    bytes: u64,
+    hasher: Option<HashFeed>,
+}
+
+/// The reader's side of the hashing thread: the chunk being filled, the channel of full
+/// chunks and the channel that returns them emptied (primed with the other
+/// `HASH_BUFFERS − 1` buffers, so that the reader always takes its next one from it).
+struct HashFeed {
+    chunk: Vec<u8>,
+    full: std::sync::mpsc::SyncSender<Vec<u8>>,
+    emptied: std::sync::mpsc::Receiver<Vec<u8>>,
+}
+
+impl HashFeed {
+    /// Sends the current chunk and takes an emptied one. `false` if the thread is gone (it only
+    /// ends when the reader drops its sender).
+    fn send(&mut self) -> bool {
+        let Ok(next) = self.emptied.recv() else {
+            return false;
+        };
+        let full = std::mem::replace(&mut self.chunk, next);
+        self.full.send(full).is_ok()
+    }
+}
+
+impl<R: Read> HashingReader<R> {
+    /// A reader that only counts bytes.
+    fn counting(inner: R) -> Self {
+        Self {
+            inner,
+            bytes: 0,
+            hasher: None,
+        }
+    }
+
+    /// Starts, in `scope`, the thread that hashes what this reader passes on; the hash of
+    /// every byte read comes from [`HashingReader::finish`].
+    fn spawn_hasher<'s>(
+        &mut self,
+        scope: &'s std::thread::Scope<'s, '_>,
+    ) -> std::thread::ScopedJoinHandle<'s, Fnv1a> {
+        let (full, chunks) = std::sync::mpsc::sync_channel::<Vec<u8>>(HASH_BUFFERS);
+        let (give_back, emptied) = std::sync::mpsc::channel();
+        for _ in 1..HASH_BUFFERS {
+            // Not touched until filled: reserving costs no page faults.
+            let _ = give_back.send(Vec::with_capacity(HASH_CHUNK));
+        }
+        self.hasher = Some(HashFeed {
+            chunk: Vec::with_capacity(HASH_CHUNK),
+            full,
+            emptied,
+        });
+        scope.spawn(move || {
+            let mut hash = Fnv1a::default();
+            for mut chunk in chunks {
+                hash.update(&chunk);
+                chunk.clear();
+                // The reader may have stopped taking chunks back: nothing to do then.
+                let _ = give_back.send(chunk);
+            }
+            hash
+        })
+    }
+
+    /// Bytes read, and the hashing thread's FNV-1a of them (waiting for it) if it has one.
+    fn finish(
+        mut self,
+        hasher: Option<std::thread::ScopedJoinHandle<'_, Fnv1a>>,
+    ) -> (u64, Option<Fnv1a>) {
+        // The last, partial chunk (no buffer to take back for it); the thread ends once `feed`,
+        // its sender, is dropped.
+        if let Some(feed) = self.hasher.take()
+            && !feed.chunk.is_empty()
+        {
+            let _ = feed.full.send(feed.chunk);
+        }
+        let hash = hasher.map(|h| {
+            h.join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        });
+        (self.bytes, hash)
+    }
 }
 
 impl<R: Read> Read for HashingReader<R> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         let k = self.inner.read(buf)?;
-        let (mut h, n) = self.hash.get();
-        if self.hashing {
-            h.update(&buf[..k]);
+        self.bytes += k as u64;
+        if let Some(feed) = &mut self.hasher {
+            let mut rest = &buf[..k];
+            while !rest.is_empty() {
+                let take = (HASH_CHUNK - feed.chunk.len()).min(rest.len());
+                feed.chunk.extend_from_slice(&rest[..take]);
+                rest = &rest[take..];
+                if feed.chunk.len() == HASH_CHUNK && !feed.send() {
+                    return Err(std::io::Error::other("the checksum thread stopped"));
+                }
+            }
         }
-        self.hash.set((h, n + k as u64));
         Ok(k)
     }
 }
@@ -369,22 +463,22 @@ pub(crate) fn load_demos(path: &Path) -> CliResult<Demonstrations> {
             },
         )
     } else {
-        // The checksum only matters when a `meta.json` record describes this file: FNV-1a is
-        // serial, one multiply per byte, about a tenth of a large file's load.
-        let hash = std::rc::Rc::new(std::cell::Cell::new((Fnv1a::default(), 0u64)));
-        let reader = HashingReader {
-            inner: bar.wrap_read(file),
-            hashing: matches!(meta_record, Ok(Some(_))),
-            hash: std::rc::Rc::clone(&hash),
-        };
-        read_demonstrations_csv_with_limit(BufReader::new(reader), &name, limit).map(|data| {
-            (
-                Demonstrations {
-                    data,
-                    npz_gamma: None,
-                },
-                Some(hash.get()),
-            )
+        // The checksum only matters when a `meta.json` record describes this file.
+        let hashing = matches!(meta_record, Ok(Some(_)));
+        std::thread::scope(|scope| {
+            let mut reader = HashingReader::counting(bar.wrap_read(file));
+            let hasher = hashing.then(|| reader.spawn_hasher(scope));
+            let read = read_demonstrations_csv_with_limit(&mut reader, &name, limit);
+            let (bytes, hash) = reader.finish(hasher);
+            read.map(|data| {
+                (
+                    Demonstrations {
+                        data,
+                        npz_gamma: None,
+                    },
+                    hash.map(|h| (h, bytes)),
+                )
+            })
         })
     };
     bar.finish_and_clear();
@@ -586,4 +680,48 @@ pub(crate) fn parse_estimator(text: &str) -> CliResult<Estimator> {
     text.parse::<Estimator>().map_err(|_| {
         format!("unknown estimator '{text}' (expected one of r, rb, g, gb, enac)").into()
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// FNV-1a 64 of `bytes`, written out from its definition.
+    fn fnv1a(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h: u64, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+    }
+
+    /// The hashing thread's checksum and the byte count equal FNV-1a of the whole input, for
+    /// inputs of zero, one and several chunks (more than the circulating buffers, with a
+    /// partial last one), read in odd-sized pieces; without a thread only bytes are counted.
+    #[test]
+    fn the_hashing_thread_hashes_every_byte_in_order() {
+        for len in [0, 1, HASH_CHUNK - 1, HASH_CHUNK, 6 * HASH_CHUNK + 12_345] {
+            let bytes: Vec<u8> = (0..len).map(|i| (i * 31 % 251) as u8).collect();
+            let (read, bytes_read, hash) = std::thread::scope(|scope| {
+                let mut reader = HashingReader::counting(bytes.as_slice());
+                let hasher = Some(reader.spawn_hasher(scope));
+                let mut read = Vec::new();
+                let mut piece = vec![0u8; 7_777];
+                loop {
+                    let k = reader.read(&mut piece).unwrap();
+                    if k == 0 {
+                        break;
+                    }
+                    read.extend_from_slice(&piece[..k]);
+                }
+                let (n, hash) = reader.finish(hasher);
+                (read, n, hash)
+            });
+            assert_eq!(read, bytes);
+            assert_eq!(bytes_read, len as u64);
+            assert_eq!(hash.map(|h| h.0), Some(fnv1a(&bytes)), "{len} bytes");
+        }
+        let mut counting = HashingReader::counting(&b"abc"[..]);
+        std::io::copy(&mut counting, &mut std::io::sink()).unwrap();
+        let (n, hash) = counting.finish(None);
+        assert_eq!((n, hash.map(|h| h.0)), (3, None));
+    }
 }
