@@ -77,28 +77,45 @@ impl Prefetcher {
     }
 
     /// Prefetches row `t` of `episode`'s states, actions and reward features (nothing past its
-    /// end), a cache line at a time and the row's last value included. Called at step `t` of
+    /// end): every cache line the row touches ([`for_each_row_target`]). Called at step `t` of
     /// the current episode with the next one, it brings that one in a row per step.
     #[inline(always)]
     pub(crate) fn row(&self, episode: Option<&Episode<'_>>, t: usize) {
         #[cfg(target_arch = "x86_64")]
         if let (Some((sse, widths)), Some(ep)) = (self.active, episode) {
             let arrays = [ep.states(), ep.actions(), ep.all_features()];
-            for (values, width) in arrays.into_iter().zip(widths) {
-                let Some(row) = values.get(t * width..(t + 1) * width) else {
-                    continue;
-                };
-                for line in row.chunks(CACHE_LINE_VALUES) {
-                    sse._mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast());
-                }
-                if let Some(last) = row.last() {
-                    let at = std::ptr::from_ref(last).cast();
-                    sse._mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(at);
-                }
-            }
+            for_each_row_target(arrays, widths, t, |value| {
+                let at = std::ptr::from_ref(value).cast();
+                sse._mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(at);
+            });
         }
         #[cfg(not(target_arch = "x86_64"))]
         let _ = (episode, t);
+    }
+}
+
+/// Calls `target` with the values whose addresses [`Prefetcher::row`] asks for: in each array
+/// (rows of `widths` values), the first value of every cache-line-sized piece of row `t` and
+/// the row's last value. Consecutive targets are at most a line apart and the last one ends
+/// the row, so every line the row touches is asked for, whatever the row's alignment.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn for_each_row_target(
+    arrays: [&[f64]; 3],
+    widths: [usize; 3],
+    t: usize,
+    mut target: impl FnMut(&f64),
+) {
+    for (values, width) in arrays.into_iter().zip(widths) {
+        let Some(row) = values.get(t * width..(t + 1) * width) else {
+            continue;
+        };
+        for line in row.chunks(CACHE_LINE_VALUES) {
+            target(&line[0]);
+        }
+        if let Some(last) = row.last() {
+            target(last);
+        }
     }
 }
 
@@ -107,13 +124,13 @@ mod tests {
     use super::*;
     use girl_mdp::DatasetBuilder;
 
-    /// Episodes of 3, 1 and 2 steps; rows of 9 state values (across two cache lines), 1 action
-    /// value and 3 features.
+    /// Episodes of 3, 1 and 2 steps; rows of 20 state values (across three or four cache lines),
+    /// 1 action value and 3 features.
     fn dataset() -> Dataset<'static> {
-        let mut b = DatasetBuilder::new(9, 1, 3);
+        let mut b = DatasetBuilder::new(20, 1, 3);
         for len in [3, 1, 2] {
             for t in 0..len {
-                b.push_step(&[t as f64; 9], &[1.0], &[0.5; 3]).unwrap();
+                b.push_step(&[t as f64; 20], &[1.0], &[0.5; 3]).unwrap();
             }
             b.end_episode(false).unwrap();
         }
@@ -127,7 +144,7 @@ mod tests {
         assert!(Prefetcher::new(&data).active.is_none());
         let widths = Prefetcher::from_bytes(&data, 0).active.map(|(_, w)| w);
         let available = pulp::core_arch::x86::Sse::is_available();
-        assert_eq!(widths, available.then_some([9, 1, 3]));
+        assert_eq!(widths, available.then_some([20, 1, 3]));
     }
 
     /// The next episode is lent within the range only, and only when prefetching.
@@ -148,17 +165,40 @@ mod tests {
         assert_eq!(lengths, [None, None, None]);
     }
 
-    /// Rows past an episode's end are skipped and rows across cache lines asked for without a
-    /// panic (the bounds are those of the slices).
+    /// The addresses asked for cover exactly the 64-byte lines each row's bytes span, for rows
+    /// within and past each episode's end (none past it), rows of 20 values across lines, of 3
+    /// and of 1 value; the lines are computed from the rows' addresses, not by the code under
+    /// test.
     #[test]
-    fn rows_past_the_end_are_skipped() {
+    #[cfg(target_arch = "x86_64")]
+    fn every_line_of_a_row_is_asked_for() {
+        use std::collections::BTreeSet;
         let data = dataset();
-        let prefetcher = Prefetcher::from_bytes(&data, 0);
+        let widths = [data.state_dim(), data.action_dim(), data.feature_dim()];
+        let line = |v: &f64| std::ptr::from_ref(v) as usize / 64;
         for i in 0..data.n_episodes() {
             let ep = data.episode(i);
+            let arrays = [ep.states(), ep.actions(), ep.all_features()];
             for t in 0..5 {
-                prefetcher.row(Some(&ep), t);
+                let mut asked = BTreeSet::new();
+                for_each_row_target(arrays, widths, t, |v| {
+                    asked.insert(line(v));
+                });
+                let mut spanned = BTreeSet::new();
+                if t < ep.len() {
+                    for (values, w) in arrays.into_iter().zip(widths) {
+                        let row = &values[t * w..(t + 1) * w];
+                        let end = std::ptr::from_ref(&row[w - 1]) as usize + 7;
+                        spanned.extend(line(&row[0])..=end / 64);
+                    }
+                }
+                assert_eq!(asked, spanned, "episode {i}, step {t}");
             }
+        }
+        // And the prefetching itself runs over the same rows, and with no episode, unharmed.
+        let prefetcher = Prefetcher::from_bytes(&data, 0);
+        for t in 0..5 {
+            prefetcher.row(Some(&data.episode(0)), t);
         }
         prefetcher.row(None, 0);
     }
