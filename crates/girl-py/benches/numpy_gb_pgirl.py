@@ -43,7 +43,7 @@ for dim, w in WEIGHTS.items():
     theta = np.array(sim["policy"]["theta"])
     covariance = np.array(sim["policy"]["covariance"])
     ours = girl.fit(*args, policy, gamma=0.9, estimator="gb", solver="pgirl")
-    theirs = ref.fit(sim["obs"], sim["acts"], sim["phi"], 1000, theta, covariance, 0.9)
+    theirs = ref.fit(sim["obs"], sim["acts"], sim["phi"], sim["episode_starts"], theta, covariance, 0.9)
     err = np.abs(ours.jacobian - theirs["jacobian"]).max() / np.abs(theirs["jacobian"]).max()
     assert err < 1e-12 and np.abs(ours.weights - theirs["weights"]).max() < 1e-12, err
     wall, stages, numpy_ms = [], [], []
@@ -53,7 +53,7 @@ for dim, w in WEIGHTS.items():
         wall.append(time.perf_counter() - t)
         stages.append(r.timing["gradient"] + r.timing["solve"])
         t = time.perf_counter()
-        ref.fit(sim["obs"], sim["acts"], sim["phi"], 1000, theta, covariance, 0.9)
+        ref.fit(sim["obs"], sim["acts"], sim["phi"], sim["episode_starts"], theta, covariance, 0.9)
         numpy_ms.append(time.perf_counter() - t)
     wall, stages, numpy_ms = (np.array(v) * 1e3 for v in (wall, stages, numpy_ms))
     print(f"{dim:2d}-D x 1000 (max relative difference of D {err:.1e}):")

@@ -17,10 +17,12 @@ import numpy as np
 DELTA = 0.05  # §6.3's default confidence
 
 
-def gb_estimate(obs, acts, phi, n_episodes, theta, covariance, gamma):
+def gb_estimate(obs, acts, phi, episode_starts, theta, covariance, gamma):
     """D, its standard errors and the per-column covariances Ĉ_r (q × d × d) by GB (§3.5, §3.7)."""
-    n = n_episodes
+    n = len(episode_starts)
     steps = obs.shape[0] // n
+    if not np.array_equal(episode_starts, np.arange(0, obs.shape[0], steps)) or steps * n != obs.shape[0]:
+        raise NotImplementedError("episodes of different lengths: the reference needs one length")
     s = obs.reshape(n, steps, -1)
     a = acts.reshape(n, steps, -1)
     f = phi.reshape(n, steps, -1)
@@ -104,12 +106,12 @@ def theorem2_bound(jacobian, covariances, n_episodes, delta=DELTA):
     return bound, eps, rho
 
 
-def fit(obs, acts, phi, n_episodes, theta, covariance, gamma):
+def fit(obs, acts, phi, episode_starts, theta, covariance, gamma):
     """Everything `girl.fit(..., estimator="gb", solver="pgirl")` computes, as a dict."""
     check_features(phi)
-    jacobian, stderr, covariances = gb_estimate(obs, acts, phi, n_episodes, theta, covariance, gamma)
+    jacobian, stderr, covariances = gb_estimate(obs, acts, phi, episode_starts, theta, covariance, gamma)
     weights, projected = pgirl_weights(jacobian)
-    bound, eps, rho = theorem2_bound(jacobian, covariances, n_episodes)
+    bound, eps, rho = theorem2_bound(jacobian, covariances, len(episode_starts))
     return {
         "weights": weights,
         "projected": projected,

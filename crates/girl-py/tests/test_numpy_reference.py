@@ -47,7 +47,7 @@ def test_fit_matches_the_numpy_reference(case):
     result = girl.fit(*args, girl.Policy(spec), gamma=0.9, estimator="gb", solver="pgirl")
     estimate = girl.jacobian(*args, spec, gamma=0.9, estimator="gb")
     expected = ref.fit(
-        sim["obs"], sim["acts"], sim["phi"], n,
+        sim["obs"], sim["acts"], sim["phi"], sim["episode_starts"],
         np.array(spec["theta"]), np.array(spec["covariance"]), 0.9,
     )
     close(result.jacobian, expected["jacobian"])
@@ -70,7 +70,7 @@ def test_the_cases_cover_an_informative_and_a_trivial_bound():
         sim = girl.simulate_lqr(dim, weights, n, 11, gamma=0.9, horizon=50)
         spec = dict(sim["policy"], covariance=covariance or sim["policy"]["covariance"])
         expected = ref.fit(
-            sim["obs"], sim["acts"], sim["phi"], n,
+            sim["obs"], sim["acts"], sim["phi"], sim["episode_starts"],
             np.array(spec["theta"]), np.array(spec["covariance"]), 0.9,
         )
         informative.append(expected["bound_l2"] < np.sqrt(2.0))
