@@ -1,5 +1,6 @@
-"""`girl.fit` (GB, PGIRL, Theorem 2 bound) against an independent NumPy implementation of the
-same formulas (numpy_reference.py, written from docs/method.md §3.5, §3.7, §4 and §6)."""
+"""`girl.fit` (GB, PGIRL, Theorem 2 bound) and `girl.jacobian` (all five estimators) against an
+independent NumPy implementation of the same formulas (numpy_reference.py, written from
+docs/method.md §3, §4 and §6)."""
 
 from __future__ import annotations
 
@@ -75,3 +76,20 @@ def test_the_cases_cover_an_informative_and_a_trivial_bound():
         )
         informative.append(expected["bound_l2"] < np.sqrt(2.0))
     assert any(informative) and not all(informative)
+
+
+@pytest.mark.parametrize("estimator", ["r", "rb", "g", "gb", "enac"])
+@pytest.mark.parametrize("dim", [2, 5])
+def test_jacobian_matches_the_numpy_reference_for_every_estimator(estimator, dim):
+    """D, standard errors and per-column covariances of §3.2–3.7, with a dense covariance so
+    that Σ⁻¹ in the score matters."""
+    sim = girl.simulate_lqr(dim, [1 / dim] * dim, 200, 5, gamma=0.9, horizon=40)
+    spec = dict(sim["policy"], covariance=dense_covariance(dim))
+    args = (sim["obs"], sim["acts"], sim["phi"], sim["episode_starts"])
+    result = girl.jacobian(*args, spec, gamma=0.9, estimator=estimator)
+    jacobian, stderr, covariances = ref.estimate(
+        *args, np.array(spec["theta"]), np.array(spec["covariance"]), 0.9, estimator
+    )
+    close(result.jacobian, jacobian)
+    close(result.stderr, stderr)
+    close(result.covariances, covariances)
