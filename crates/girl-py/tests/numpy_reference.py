@@ -95,11 +95,6 @@ def _enac(score, returns, gamma):
     return coef[:d], stderr, covariances
 
 
-def gb_estimate(obs, acts, phi, episode_starts, theta, covariance, gamma):
-    """GB's D, standard errors and per-column covariances (§3.5, §3.7)."""
-    return estimate(obs, acts, phi, episode_starts, theta, covariance, gamma, "gb")
-
-
 def check_features(phi):
     """§4.2 step 2a on full-rank features: raises if any would be dropped."""
     columns = np.ascontiguousarray(phi.T)  # NumPy reduces rows far faster than columns
@@ -159,7 +154,7 @@ def theorem2_bound(jacobian, covariances, n_episodes, delta=DELTA):
 def fit(obs, acts, phi, episode_starts, theta, covariance, gamma):
     """Everything `girl.fit(..., estimator="gb", solver="pgirl")` computes, as a dict."""
     check_features(phi)
-    jacobian, stderr, covariances = gb_estimate(obs, acts, phi, episode_starts, theta, covariance, gamma)
+    jacobian, stderr, covariances = estimate(obs, acts, phi, episode_starts, theta, covariance, gamma, "gb")
     weights, projected = pgirl_weights(jacobian)
     bound, eps, rho = theorem2_bound(jacobian, covariances, len(episode_starts))
     return {

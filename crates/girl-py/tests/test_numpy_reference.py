@@ -37,20 +37,22 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", CASES.values(), ids=CASES.keys())
-def test_fit_matches_the_numpy_reference(case):
+def simulated(case):
+    """A case's demonstrations, its policy spec (the case's covariance if it has one) and the
+    reference's `fit` on them."""
     dim, weights, covariance, n = case
     sim = girl.simulate_lqr(dim, weights, n, 11, gamma=0.9, horizon=50)
-    spec = dict(sim["policy"])
-    if covariance is not None:
-        spec["covariance"] = covariance
+    spec = dict(sim["policy"], covariance=covariance or sim["policy"]["covariance"])
     args = (sim["obs"], sim["acts"], sim["phi"], sim["episode_starts"])
+    expected = ref.fit(*args, np.array(spec["theta"]), np.array(spec["covariance"]), 0.9)
+    return args, spec, expected
+
+
+@pytest.mark.parametrize("case", CASES.values(), ids=CASES.keys())
+def test_fit_matches_the_numpy_reference(case):
+    args, spec, expected = simulated(case)
     result = girl.fit(*args, girl.Policy(spec), gamma=0.9, estimator="gb", solver="pgirl")
     estimate = girl.jacobian(*args, spec, gamma=0.9, estimator="gb")
-    expected = ref.fit(
-        sim["obs"], sim["acts"], sim["phi"], sim["episode_starts"],
-        np.array(spec["theta"]), np.array(spec["covariance"]), 0.9,
-    )
     close(result.jacobian, expected["jacobian"])
     close(result.stderr, expected["stderr"])
     close(estimate.covariances, expected["covariances"])
@@ -61,20 +63,13 @@ def test_fit_matches_the_numpy_reference(case):
     close(bound["inradius"], expected["inradius"])
     close(bound["bound_l2"], expected["bound_l2"])
     assert bound["informative"] == (expected["bound_l2"] < np.sqrt(2.0))
+    dim = case[0]
     assert result.kept == list(range(dim)) and result.dropped == []
 
 
 def test_the_cases_cover_an_informative_and_a_trivial_bound():
     """So that the comparison above checks both branches of §6.1, not one of them twice."""
-    informative = []
-    for dim, weights, covariance, n in CASES.values():
-        sim = girl.simulate_lqr(dim, weights, n, 11, gamma=0.9, horizon=50)
-        spec = dict(sim["policy"], covariance=covariance or sim["policy"]["covariance"])
-        expected = ref.fit(
-            sim["obs"], sim["acts"], sim["phi"], sim["episode_starts"],
-            np.array(spec["theta"]), np.array(spec["covariance"]), 0.9,
-        )
-        informative.append(expected["bound_l2"] < np.sqrt(2.0))
+    informative = [simulated(case)[2]["bound_l2"] < np.sqrt(2.0) for case in CASES.values()]
     assert any(informative) and not all(informative)
 
 
